@@ -1,0 +1,34 @@
+# Parameters of the ros2_tire_ride node suite (all three nodes and the offline
+# tire-ride command read this one file).  Same schema as config/thesis.yaml;
+# the tire has a realistic tread-band damping here (tire.eta), the thesis has none.
+/**:
+  ros__parameters:
+    speed: 19.2              # m/s (omega_bar = 60 rad/s)
+    road:
+      model: thesis          # smooth road of eq. (6.16)
+      seed: 1
+      sample_rate: 1000.0    # Hz
+    tire:
+      a: 0.32                # m
+      b: 0.16                # m
+      h: 0.008               # m
+      rho: 1200.0            # kg/m^3
+      E: 4.9e+8              # Pa
+      p: 206910.0            # Pa
+      eta: 1.2e-4            # s, tread-band damping (about 3 % at 80 Hz)
+    vehicle:
+      m_s: 200.0             # kg
+      m_w: 30.0              # kg
+      k: 18000.0             # N/m
+      c: 1600.0              # N s/m
+    model:
+      harmonics: 10
+      max_frequency: 3000.0  # rad/s
+      integration_rate: 2000.0
+      publish_rate: 200.0
+    spectral:
+      window: 30.0
+      averaging: sliding
+      report_rate: 1.0
+      spectrum_rate: 0.2
+      segment_length: 1024

@@ -1,0 +1,34 @@
+# Values of Saeedi (2012), in the same ROS 2 parameter-file schema the nodes read.
+# k = 18000 N/m (not the printed 17800) and c = 1600 N s/m: see README "Thesis errata".
+# The tire has no structural damping in the thesis (tire.eta = 0).
+/**:
+  ros__parameters:
+    speed: 19.2              # m/s (omega_bar = 60 rad/s)
+    road:
+      model: thesis          # smooth road of eq. (6.16)
+      seed: 1
+      sample_rate: 1000.0    # Hz
+    tire:
+      a: 0.32                # m
+      b: 0.16                # m
+      h: 0.008               # m
+      rho: 1200.0            # kg/m^3
+      E: 4.9e+8              # Pa
+      p: 206910.0            # Pa
+      eta: 0.0               # s
+    vehicle:
+      m_s: 200.0             # kg
+      m_w: 30.0              # kg
+      k: 18000.0             # N/m
+      c: 1600.0              # N s/m
+    model:
+      harmonics: 10
+      max_frequency: 3000.0  # rad/s
+      integration_rate: 2000.0
+      publish_rate: 200.0
+    spectral:
+      window: 30.0
+      averaging: sliding
+      report_rate: 1.0
+      spectrum_rate: 0.2
+      segment_length: 1024

@@ -1,0 +1,334 @@
+"""Model parameters of the hybrid quarter car (Saeedi 2012, ch. 2-4 and 6).
+
+One schema serves the offline model, the ROS nodes (as parameter descriptors)
+and the YAML files in ``config/``: every parameter has a dotted name, a default,
+a unit, a description and an allowed range (:data:`SPECS`).
+
+Values of the thesis
+--------------------
+Tire (sec. 2.2): p = 206910 Pa, rho = 1200 kg/m^3, E = 4.9e8 Pa, b = 0.16 m,
+h = 0.008 m, a = 0.32 m.  Vehicle (sec. 4.2): m_s = 200 kg, m_w = 30 kg.
+
+Corrections to the printed values (see README, "Thesis errata"):
+
+* Suspension stiffness: the thesis prints k = 17800 N/m (eq. 4.28 and below)
+  but its tables need **k = 18000 N/m**: the mode captions of Figs. 5.4-5.7
+  satisfy Z_s/Z_u = k/(k - m_s w^2) only for k/m_s = 90 1/s^2, and Tables 4.1
+  and 5.1 reproduce with 18000 and not with 17800.
+* Suspension damping of chapter 6, never printed: **c = 1600 N s/m** (the real
+  parts of rows 1, 2 and 4 of Table 6.1).
+* The 2-DOF comparison model of Table 6.2 uses m_u = 42 kg and
+  k_t = 180000 N/m (see :mod:`ros2_tire_ride.model.quarter_car`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+__all__ = [
+    'ParameterError', 'ParameterSpec', 'SPECS', 'TireParameters', 'VehicleParameters',
+    'HybridParameters', 'load_parameter_file', 'flatten_ros_yaml', 'validate_value',
+    'hybrid_from_flat', 'THESIS_TIRE', 'THESIS_VEHICLE',
+]
+
+
+class ParameterError(ValueError):
+    """A parameter value is missing, of the wrong type, or outside its allowed range.
+
+    The message always names the parameter and its allowed range.
+    """
+
+    def __init__(self, name: str, message: str):
+        super().__init__(f'{name}: {message}')
+        self.name = name
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """Schema entry for one parameter (shared by the YAML loader and the ROS nodes)."""
+
+    name: str
+    default: Any
+    unit: str
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] | None = None
+    min_exclusive: bool = True  # physical quantities are strictly positive by default
+
+    @property
+    def range_text(self) -> str:
+        if self.choices is not None:
+            return 'one of ' + ', '.join(self.choices)
+        lo = '-inf' if self.minimum is None else f'{self.minimum:g}'
+        hi = 'inf' if self.maximum is None else f'{self.maximum:g}'
+        left = '(' if (self.min_exclusive or self.minimum is None) else '['
+        return f'{left}{lo}, {hi}]'
+
+
+def _p(name, default, unit, description, minimum=None, maximum=None, *, choices=None,
+       min_exclusive=True):
+    return ParameterSpec(name, default, unit, description, minimum, maximum,
+                         tuple(choices) if choices else None, min_exclusive)
+
+
+# Realistic tread-band damping: a Kelvin-Voigt retardation time eta gives a
+# modal damping ratio zeta ~ omega * eta / 2 for the ring's elastic modes.
+# eta = 1.2e-4 s puts zeta at about 3 % near 80 Hz (500 rad/s), inside the
+# 1-5 % range measured for the belt modes of passenger-car radial tires
+# (Kindt, Sas & Desmet, "Measurement and analysis of rolling tire vibrations",
+# Optics and Lasers in Engineering 47, 2009; Pacejka, "Tire and Vehicle
+# Dynamics", 3rd ed., sec. 9.2).  The thesis has no tire damping: eta = 0.
+DEFAULT_ETA = 1.2e-4
+
+SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
+    # road / speed
+    _p('speed', 19.2, 'm/s', 'forward speed v; omega_bar = v / a', 0.0, 100.0, min_exclusive=False),
+    _p('road.model', 'thesis', '', "road PSD: 'thesis' smooth road (eq. 6.16) or ISO 8608 class A..H",
+       choices=('thesis', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')),
+    _p('road.seed', 1, '', 'seed of the road synthesis (same road at every speed)', 0, 2**31 - 1,
+       min_exclusive=False),
+    _p('road.sample_rate', 1000.0, 'Hz', 'road-profile publish rate', 1.0, 20000.0),
+    _p('road.length', 20000.0, 'm', 'length of the synthesized road before it repeats', 10.0, 1e6),
+    _p('road.n_min', 0.01, 'cycle/m', 'lowest spatial frequency synthesized', 1e-4, 10.0),
+    _p('road.n_max', 10.0, 'cycle/m', 'highest spatial frequency synthesized', 1e-3, 1000.0),
+    # tire (ring), sec. 2.2
+    _p('tire.a', 0.32, 'm', 'ring radius a', 0.05, 2.0),
+    _p('tire.b', 0.16, 'm', 'tire (ring) width b', 0.01, 2.0),
+    _p('tire.h', 0.008, 'm', 'ring thickness h', 1e-4, 0.2),
+    _p('tire.rho', 1200.0, 'kg/m^3', 'density of the tire material rho', 1.0, 20000.0),
+    _p('tire.E', 4.9e8, 'Pa', 'modulus of elasticity E', 1e5, 1e12),
+    _p('tire.p', 206910.0, 'Pa', 'inflation pressure p', 0.0, 2e6, min_exclusive=False),
+    _p('tire.eta', DEFAULT_ETA, 's', 'tread-band Kelvin-Voigt damping (retardation time); 0 = thesis',
+       0.0, 1e-2, min_exclusive=False),
+    # vehicle, sec. 4.2 and 6.2
+    _p('vehicle.m_s', 200.0, 'kg', 'sprung mass m_s', 1.0, 1e5),
+    _p('vehicle.m_w', 30.0, 'kg', 'wheel (hub) mass m_w, without the ring', 0.0, 1e4, min_exclusive=False),
+    _p('vehicle.k', 18000.0, 'N/m', 'suspension stiffness k', 1.0, 1e8),
+    _p('vehicle.c', 1600.0, 'N s/m', 'suspension damping c', 0.0, 1e6, min_exclusive=False),
+    # model discretization
+    _p('model.harmonics', 10, '', 'highest ring harmonic n of the Galerkin basis (eq. 4.8)', 0, 60,
+       min_exclusive=False),
+    _p('model.max_frequency', 3000.0, 'rad/s', 'modes above this undamped frequency are truncated '
+       '(static correction keeps their stiffness)', 10.0, 1e6),
+    _p('model.integration_rate', 2000.0, 'Hz', 'fixed integration rate of the discretized modal model',
+       10.0, 100000.0),
+    _p('model.publish_rate', 200.0, 'Hz', 'rate of the ride/* outputs', 1.0, 100000.0),
+    # spectral analysis
+    _p('spectral.window', 30.0, 's', 'sliding window length (or exponential time constant)', 0.01, 3600.0),
+    _p('spectral.averaging', 'sliding', '', 'sliding window or exponentially weighted mean squares',
+       choices=('sliding', 'exponential')),
+    _p('spectral.report_rate', 1.0, 'Hz', 'rate of ride/statistics', 0.01, 1000.0),
+    _p('spectral.spectrum_rate', 0.2, 'Hz', 'rate of ride/spectrum (Welch)', 0.001, 100.0),
+    _p('spectral.segment_length', 1024, 'samples', 'Welch segment length', 16, 1 << 20),
+]}
+
+
+def validate_value(name: str, value: Any) -> Any:
+    """Check ``value`` against the schema entry ``name``; return it in the schema's type.
+
+    Raises :class:`ParameterError` naming the parameter and its allowed range.
+    """
+    spec = SPECS.get(name)
+    if spec is None:
+        raise ParameterError(name, 'unknown parameter')
+    if spec.choices is not None:
+        text = str(value)
+        if text not in spec.choices:
+            raise ParameterError(name, f'{value!r} is not allowed; allowed: {spec.range_text}')
+        return text
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(name, f'{value!r} is not a number; allowed range {spec.range_text} {spec.unit}')
+    if isinstance(spec.default, int) and not isinstance(spec.default, bool):
+        if float(value) != int(value):
+            raise ParameterError(name, f'{value!r} is not an integer; allowed range {spec.range_text}')
+        value = int(value)
+    else:
+        value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(name, f'{value!r} is not finite; allowed range {spec.range_text} {spec.unit}')
+    lo, hi = spec.minimum, spec.maximum
+    if lo is not None and (value < lo or (spec.min_exclusive and value == lo)):
+        raise ParameterError(name, f'{value!r} is outside the allowed range {spec.range_text} {spec.unit}')
+    if hi is not None and value > hi:
+        raise ParameterError(name, f'{value!r} is outside the allowed range {spec.range_text} {spec.unit}')
+    return value
+
+
+@dataclass(frozen=True)
+class TireParameters:
+    """Ring tire of chapter 2: geometry, material, inflation and tread-band damping.
+
+    Attributes (SI): a ring radius m, b width m, h thickness m, rho density
+    kg/m^3, E modulus Pa, p inflation pressure Pa, eta Kelvin-Voigt
+    retardation time s (0 in the thesis).
+    """
+
+    a: float = 0.32
+    b: float = 0.16
+    h: float = 0.008
+    rho: float = 1200.0
+    E: float = 4.9e8
+    p: float = 206910.0
+    eta: float = 0.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            validate_value('tire.' + f.name, getattr(self, f.name))
+
+    @property
+    def A(self) -> float:
+        """Cross-section area b*h, m^2."""
+        return self.b * self.h
+
+    @property
+    def I(self) -> float:  # noqa: E743 - the thesis's symbol
+        """Second moment of area b*h^3/12, m^4."""
+        return self.b * self.h ** 3 / 12.0
+
+    @property
+    def m_t(self) -> float:
+        """Ring (tread band) mass m_t = 2*pi*a*rho*A, kg."""
+        return 2.0 * math.pi * self.a * self.rho * self.A
+
+    def N0(self, omega_bar: float) -> float:
+        """Hoop tension from inflation and rotation, eq. (2.1): N0 = a b p + rho A a^2 omega_bar^2, N."""
+        return self.a * self.b * self.p + self.rho * self.A * self.a ** 2 * omega_bar ** 2
+
+    @property
+    def critical_omega_bar(self) -> float:
+        """Speed where EA/a^2 - rho A omega_bar^2 vanishes (denominator of eq. 2.2), rad/s."""
+        return math.sqrt(self.E / self.rho) / self.a
+
+    def u0(self, omega_bar: float) -> float:
+        """Static radial expansion from inflation and rotation, eq. (2.2), m."""
+        EA, rA = self.E * self.A, self.rho * self.A
+        den = EA / self.a ** 2 - rA * omega_bar ** 2
+        return (self.p * self.b + rA * self.a * omega_bar ** 2) / den
+
+
+@dataclass(frozen=True)
+class VehicleParameters:
+    """Quarter-car body and suspension (sec. 4.2, 6.2): m_s kg, m_w kg, k N/m, c N s/m."""
+
+    m_s: float = 200.0
+    m_w: float = 30.0
+    k: float = 18000.0
+    c: float = 0.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            validate_value('vehicle.' + f.name, getattr(self, f.name))
+
+
+THESIS_TIRE = TireParameters()
+THESIS_VEHICLE = VehicleParameters()
+
+
+@dataclass(frozen=True)
+class HybridParameters:
+    """Tire + vehicle + speed: everything the hybrid quarter car needs.
+
+    ``omega_bar`` (rad/s) is the tire's angular velocity, v = omega_bar * a.
+    It must stay below the ring's critical speed (eq. 2.2).
+    """
+
+    tire: TireParameters = field(default_factory=TireParameters)
+    vehicle: VehicleParameters = field(default_factory=VehicleParameters)
+    omega_bar: float = 0.0
+
+    def __post_init__(self):
+        if not (isinstance(self.omega_bar, (int, float)) and math.isfinite(self.omega_bar)):
+            raise ParameterError('omega_bar', f'{self.omega_bar!r} is not a finite number')
+        if self.omega_bar < 0:
+            raise ParameterError('omega_bar', f'{self.omega_bar!r} is negative; allowed range '
+                                 f'[0, {self.tire.critical_omega_bar:.6g}) rad/s')
+        if self.omega_bar >= self.tire.critical_omega_bar:
+            raise ParameterError(
+                'omega_bar', f'{self.omega_bar:g} rad/s (speed {self.speed:g} m/s) is at or above the '
+                f'ring critical speed sqrt(E/rho)/a = {self.tire.critical_omega_bar:.6g} rad/s '
+                f'(EA/a^2 - rho A omega_bar^2 must stay > 0, eq. 2.2); allowed range '
+                f'[0, {self.tire.critical_omega_bar:.6g}) rad/s')
+
+    @property
+    def speed(self) -> float:
+        """Forward speed v = omega_bar * a, m/s."""
+        return self.omega_bar * self.tire.a
+
+    @property
+    def N0(self) -> float:
+        return self.tire.N0(self.omega_bar)
+
+    def with_speed(self, speed: float) -> 'HybridParameters':
+        """Same tire and vehicle at forward speed ``speed`` (m/s)."""
+        return dataclasses.replace(self, omega_bar=float(speed) / self.tire.a)
+
+    def with_omega_bar(self, omega_bar: float) -> 'HybridParameters':
+        return dataclasses.replace(self, omega_bar=float(omega_bar))
+
+
+# ---------------------------------------------------------------- YAML files
+
+def flatten_ros_yaml(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """Flatten a ROS 2 parameter file into ``{dotted.name: value}``.
+
+    Accepts the ``--params-file`` layout (``/**: {ros__parameters: {...}}`` or
+    ``node_name: {ros__parameters: ...}``; all sections are merged, later ones
+    win) or a plain mapping.
+    """
+    def walk(prefix, node, out):
+        for key, val in node.items():
+            name = f'{prefix}.{key}' if prefix else str(key)
+            if isinstance(val, Mapping):
+                walk(name, val, out)
+            else:
+                out[name] = val
+        return out
+
+    sections = [v['ros__parameters'] for v in doc.values()
+                if isinstance(v, Mapping) and 'ros__parameters' in v]
+    if not sections:
+        return walk('', doc, {})
+    flat: dict[str, Any] = {}
+    for sec in sections:
+        walk('', sec, flat)
+    return flat
+
+
+def load_parameter_file(path: str | Path) -> dict[str, Any]:
+    """Read a parameter YAML file; return every schema parameter, validated.
+
+    Missing entries take their schema default; unknown names are ignored only
+    when they belong to another layer (``use_sim_time``, ``frame_id``...),
+    which the nodes handle.  Raises :class:`ParameterError` for a bad value.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text()) or {}
+    except OSError as exc:
+        raise ParameterError(str(path), f'cannot read parameter file: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(str(path), f'not valid YAML: {exc}') from None
+    if not isinstance(doc, Mapping):
+        raise ParameterError(str(path), 'top level must be a mapping')
+    flat = flatten_ros_yaml(doc)
+    values = {name: spec.default for name, spec in SPECS.items()}
+    for name, value in flat.items():
+        if name in SPECS:
+            values[name] = validate_value(name, value)
+    return values
+
+
+def hybrid_from_flat(values: Mapping[str, Any], speed: float | None = None) -> HybridParameters:
+    """Build :class:`HybridParameters` from flat schema values (``speed`` overrides)."""
+    tire = TireParameters(**{k.split('.', 1)[1]: float(values[k]) for k in SPECS
+                             if k.startswith('tire.') and k in values})
+    vehicle = VehicleParameters(**{k.split('.', 1)[1]: float(values[k]) for k in SPECS
+                                   if k.startswith('vehicle.') and k in values})
+    v = float(values.get('speed', 0.0) if speed is None else speed)
+    return HybridParameters(tire, vehicle, v / tire.a)

@@ -1,0 +1,9 @@
+"""Test-wide settings: DDS stays on loopback, each session in its own ROS domain."""
+import os
+import random
+
+# ROS_LOCALHOST_ONLY is ignored by Kilted; this keeps Fast DDS off the network
+# interface.  Set before any rclpy import so that child processes inherit it.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random().randint(1, 101)))
+os.environ.setdefault('MPLBACKEND', 'Agg')
