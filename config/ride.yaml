@@ -23,7 +23,7 @@
       c: 1600.0              # N s/m
     model:
       harmonics: 10
-      max_frequency: 3000.0  # rad/s
+      max_frequency: 6000.0  # rad/s
       integration_rate: 2000.0
       publish_rate: 200.0
     spectral:

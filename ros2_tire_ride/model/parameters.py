@@ -112,7 +112,7 @@ SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     # model discretization
     _p('model.harmonics', 10, '', 'highest ring harmonic n of the Galerkin basis (eq. 4.8)', 0, 60,
        min_exclusive=False),
-    _p('model.max_frequency', 3000.0, 'rad/s', 'modes above this undamped frequency are truncated '
+    _p('model.max_frequency', 6000.0, 'rad/s', 'modes with |eigenvalue| above this are truncated '
        '(static correction keeps their stiffness)', 10.0, 1e6),
     _p('model.integration_rate', 2000.0, 'Hz', 'fixed integration rate of the discretized modal model',
        10.0, 100000.0),

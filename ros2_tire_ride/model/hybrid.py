@@ -1,0 +1,101 @@
+"""The hybrid quarter car assembled for use: Galerkin model -> state space -> modal model (ch. 4.2, 6.2).
+
+:class:`HybridModel` is what the CLI, the hybrid-model node and the bag
+simulator share.  It builds, for one set of parameters and one speed, the
+Galerkin second-order model (sec. 4.2), the first-order state space with the
+road input (sec. 6.2), its truncated diagonal modal form, and exact
+discretizations for fixed steps, and it carries a physical state from one
+model to another when speed or parameters change.
+"""
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from . import galerkin, modal
+from .parameters import HybridParameters
+
+__all__ = ['HybridModel', 'PhysicalState']
+
+
+class PhysicalState:
+    """Physical DOFs of the Galerkin model: ring coefficients per harmonic, Z_s, and rates.
+
+    ``U``, ``V``: arrays (a_0, a_1..a_n, b_1..b_n) of the cos/sin expansion of
+    U(phi) and V(phi) (m); ``Z_s`` (m); the same for the rates (m/s).  Changing
+    the number of harmonics keeps the common harmonics and zeroes the rest.
+    """
+
+    def __init__(self, harmonics, q, qd):
+        self.harmonics, self.q, self.qd = int(harmonics), np.asarray(q, float), np.asarray(qd, float)
+
+    def resized(self, harmonics: int) -> 'PhysicalState':
+        n0, n1 = self.harmonics, int(harmonics)
+        if n0 == n1:
+            return self
+
+        def remap(v):
+            out = np.zeros(2 * (2 * n1 + 1) + 1)
+            for blk in range(2):
+                src = v[blk * (2 * n0 + 1):(blk + 1) * (2 * n0 + 1)]
+                dst = out[blk * (2 * n1 + 1):(blk + 1) * (2 * n1 + 1)]
+                k = min(n0, n1)
+                dst[0] = src[0]
+                dst[1:1 + k] = src[1:1 + k]
+                dst[1 + n1:1 + n1 + k] = src[1 + n0:1 + n0 + k]
+            out[-1] = v[-1]
+            return out
+        return PhysicalState(n1, remap(self.q), remap(self.qd))
+
+
+class HybridModel:
+    """Hybrid quarter car at one speed: ``params`` (:class:`HybridParameters`), ``harmonics`` n,
+    modes above ``max_frequency`` (rad/s) truncated with static correction.
+    """
+
+    def __init__(self, params: HybridParameters, harmonics: int = 10, max_frequency: float = 6000.0,
+                 outputs=modal.DEFAULT_OUTPUTS):
+        self.params, self.harmonics, self.max_frequency = params, int(harmonics), float(max_frequency)
+        self.output_names = tuple(outputs)
+
+    @cached_property
+    def galerkin(self) -> galerkin.GalerkinModel:
+        return galerkin.build(self.params, self.harmonics)
+
+    @cached_property
+    def state_space(self) -> modal.StateSpace:
+        return modal.state_space(self.galerkin.system, self.output_names)
+
+    @cached_property
+    def modal(self) -> modal.ModalModel:
+        return modal.modal_model(self.state_space, self.max_frequency)
+
+    def discretize(self, dt: float, block: int = 64) -> modal.DiscreteModalModel:
+        """Exact discretization of the truncated modal model for step ``dt`` (s)."""
+        return modal.DiscreteModalModel(self.modal, dt, block)
+
+    def frf(self, omega, truncated: bool = False) -> dict[str, np.ndarray]:
+        """FRFs Z_r -> outputs at ``omega`` (rad/s): full Galerkin model, or the truncated modal one."""
+        if truncated:
+            return self.modal.frf(omega)
+        return self.galerkin.system.frf(omega, self.output_names)
+
+    def natural_frequencies(self) -> np.ndarray:
+        return galerkin.natural_frequencies(self.params, self.harmonics, model=self.galerkin)
+
+    def damped_eigenvalues(self) -> np.ndarray:
+        return galerkin.damped_eigenvalues(self.params, self.harmonics, model=self.galerkin)
+
+    # ---- carrying state between models (speed / parameter changes)
+    def physical_state(self, z: np.ndarray, u: float, ud: float) -> PhysicalState:
+        """Physical DOFs (q, q') from modal state ``z`` and road elevation/rate (m, m/s)."""
+        x = self.modal.state(z)
+        q, qd = self.state_space.to_physical(x, u, ud)
+        return PhysicalState(self.harmonics, q, qd)
+
+    def modal_state(self, state: PhysicalState, u: float, ud: float) -> np.ndarray:
+        """Modal state of this model that carries ``state`` (resized to this model's harmonics)."""
+        st = state.resized(self.harmonics)
+        x = self.state_space.from_physical(st.q, st.qd, u, ud)
+        return self.modal.modal_state(x)
