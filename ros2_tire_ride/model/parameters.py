@@ -116,7 +116,10 @@ SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        '(static correction keeps their stiffness)', 10.0, 1e6),
     _p('model.integration_rate', 2000.0, 'Hz', 'fixed integration rate of the discretized modal model',
        10.0, 100000.0),
-    _p('model.publish_rate', 200.0, 'Hz', 'rate of the ride/* outputs', 1.0, 100000.0),
+    _p('model.publish_rate', 200.0, 'Hz', 'rate of the ride/* outputs (must divide the integration rate)',
+       1.0, 100000.0),
+    _p('model.speed_tolerance', 0.1, 'm/s', 'speed change that triggers a model rebuild', 1e-6, 100.0),
+    _p('model.max_gap', 1.0, 's', 'road gap (or backwards jump) that restarts the integration', 1e-3, 3600.0),
     # spectral analysis
     _p('spectral.window', 30.0, 's', 'sliding window length (or exponential time constant)', 0.01, 3600.0),
     _p('spectral.averaging', 'sliding', '', 'sliding window or exponentially weighted mean squares',
