@@ -32,3 +32,10 @@
       report_rate: 1.0
       spectrum_rate: 0.2
       segment_length: 1024
+road_profile_publisher:
+  ros__parameters:
+    frame_id: road
+hybrid_model_node:
+  ros__parameters:
+    frame_id: base_link
+    contact_frame_id: tire_contact

@@ -270,6 +270,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--clock-rate', type=float, default=3.0, help='simulated seconds per wall second')
     p.add_argument('--speed-change', type=float, default=None, help='new speed (m/s) half way through')
     p.set_defaults(func=cmd_demo)
+
+    # subcommands that live beside their own layer (bag tools, figures, comfort): each
+    # optional module has register(subparsers, common) adding its parsers with func=...
+    import importlib
+    for mod in ('ros2_tire_ride.bag.cli', 'ros2_tire_ride.plots', 'ros2_tire_ride.comfort_cli'):
+        try:
+            module = importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+            continue
+        module.register(sub, common)
     return ap
 
 

@@ -1,0 +1,144 @@
+"""Rolling statistics of ride signals: mean squares (E(y^2) of Table 6.2, measured) and Welch PSDs.
+
+The spectral-analysis node and ``tire-ride bag analyze`` both use these, so a
+recorded run analysed offline gives the node's numbers.
+
+* :class:`SlidingMeanSquare`: mean of y^2 over the last N samples, O(1) work
+  per sample (ring buffer and running sum; the sum is recomputed exactly each
+  time the buffer wraps, so rounding cannot accumulate).
+* :class:`ExponentialMeanSquare`: m <- m + alpha (y^2 - m), alpha = 1 - e^{-dt/tau}.
+* :func:`welch_psd`: one-sided PSD (unit^2/Hz), Hann window, 50 % overlap.
+* :func:`predicted_mean_squares`: the frequency-domain E(y^2) for the band the
+  simulated, sampled signals contain (see its docstring).
+* :func:`relative_std_of_mean_square`: the statistical error of a measured mean
+  square, for tolerances.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.signal
+
+__all__ = ['SlidingMeanSquare', 'ExponentialMeanSquare', 'welch_psd', 'predicted_mean_squares',
+           'relative_std_of_mean_square', 'SIGNALS', 'SIGNAL_UNITS', 'prediction_band_hz']
+
+#: Signals analysed (thesis ch. 6 names) and their units.
+SIGNALS = ('T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s')
+SIGNAL_UNITS = {'T_z': 'N', 'T_x': 'N', 'Z_u': 'm', 'X_u': 'm', 'Z_s': 'm', 'a_s': 'm/s^2'}
+
+
+class SlidingMeanSquare:
+    """Mean square of the last ``n`` samples of several signals (columns)."""
+
+    def __init__(self, n: int, n_signals: int):
+        if n < 1:
+            raise ValueError('window must hold at least one sample')
+        self.n = int(n)
+        self.buf = np.zeros((self.n, n_signals))
+        self.sum = np.zeros(n_signals)
+        self.count = 0
+        self.pos = 0
+
+    def update(self, y: np.ndarray) -> None:
+        """Add one sample (vector of signals)."""
+        sq = np.square(y)
+        self.sum += sq - self.buf[self.pos]
+        self.buf[self.pos] = sq
+        self.pos += 1
+        if self.pos == self.n:
+            self.pos = 0
+            self.sum = self.buf.sum(axis=0)      # exact again once per window
+        self.count = min(self.count + 1, self.n)
+
+    def update_many(self, Y: np.ndarray) -> None:
+        for row in np.atleast_2d(Y):
+            self.update(row)
+
+    @property
+    def mean_square(self) -> np.ndarray:
+        return self.sum / max(self.count, 1)
+
+    def samples(self) -> np.ndarray:
+        """The squared samples in the window, oldest first."""
+        if self.count < self.n:
+            return self.buf[:self.count]
+        return np.roll(self.buf, -self.pos, axis=0)
+
+    def reset(self):
+        self.buf[:] = 0
+        self.sum[:] = 0
+        self.count = self.pos = 0
+
+
+class ExponentialMeanSquare:
+    """Exponentially weighted mean square with time constant ``tau`` (s) at step ``dt`` (s)."""
+
+    def __init__(self, tau: float, dt: float, n_signals: int):
+        self.alpha = 1.0 - math.exp(-dt / tau)
+        self.tau = tau
+        self.value = np.zeros(n_signals)
+        self.count = 0
+
+    def update(self, y: np.ndarray) -> None:
+        if self.count == 0:
+            self.value = np.square(y).astype(float)
+        else:
+            self.value += self.alpha * (np.square(y) - self.value)
+        self.count += 1
+
+    @property
+    def mean_square(self) -> np.ndarray:
+        return self.value
+
+    def reset(self):
+        self.value[:] = 0
+        self.count = 0
+
+
+def welch_psd(y: np.ndarray, fs: float, segment_length: int):
+    """One-sided Welch PSD of ``y`` (unit^2/Hz) with Hann windows, 50 % overlap.
+
+    Returns (frequency Hz, psd, number of averaged segments).
+    """
+    y = np.asarray(y, float)
+    nper = int(min(segment_length, y.size))
+    f, p = scipy.signal.welch(y, fs=fs, window='hann', nperseg=nper, noverlap=nper // 2,
+                              detrend=False, scaling='density')
+    n_avg = 1 + (y.size - nper) // (nper - nper // 2) if y.size >= nper else 0
+    return f, p, n_avg
+
+
+def prediction_band_hz(speed: float, n_min: float, n_max: float, sample_rate: float):
+    """Band (Hz) the simulated, sampled signals contain: [v n_min, min(v n_max, fs/2)].
+
+    The synthesized road has no power outside [n_min, n_max] cycle/m, i.e.
+    outside [v n_min, v n_max] Hz in time; the model integrated at ``fs``
+    (the integration rate) represents nothing above fs/2.  Sampling at the
+    publish rate folds power (aliasing) but keeps the variance, so mean
+    squares of the published samples need no further limit.
+    """
+    return speed * n_min, min(speed * n_max, 0.5 * sample_rate)
+
+
+def predicted_mean_squares(frf, road, speed: float, band_hz, poles=None, rtol: float = 1e-6) -> dict:
+    """E(y^2) = int |H|^2 G_r d omega over ``band_hz`` (one-sided road PSD, physical convention)."""
+    from .response import mean_squares
+    return mean_squares(frf, speed, road=road, convention='physical', f_min_hz=band_hz[0],
+                        f_max_hz=band_hz[1], poles=poles, rtol=rtol)
+
+
+def relative_std_of_mean_square(psd: np.ndarray, df: float, duration: float) -> float:
+    """Relative standard deviation of a mean square measured over ``duration`` T (s).
+
+    For a zero-mean stationary Gaussian signal with one-sided PSD G(f) (given
+    on a grid of spacing ``df`` Hz), the time average of y^2 over T has
+    variance (2/T) int R(tau)^2 dtau = (1/T) int_0^inf G(f)^2 df, hence
+    sigma / E(y^2) = 1 / sqrt(B_e T) with the statistical bandwidth
+    B_e = (int G df)^2 / int G^2 df (Bendat & Piersol, Random Data, 4th ed.,
+    sec. 8.2).  A random-phase road (fixed harmonic amplitudes) is less
+    variable than a Gaussian one, so this bound is conservative for it.
+    """
+    psd = np.asarray(psd, float)
+    be = (psd.sum() * df) ** 2 / max((psd ** 2).sum() * df, 1e-300)
+    return 1.0 / math.sqrt(max(be * duration, 1e-300))

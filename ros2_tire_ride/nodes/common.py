@@ -1,0 +1,162 @@
+"""Shared plumbing of the three nodes: parameters from the model schema, QoS, topic names.
+
+Parameters are declared from :data:`ros2_tire_ride.model.parameters.SPECS`
+with descriptors (description with unit, numeric range, or allowed values),
+so ``--ros-args --params-file config/ride.yaml`` and the offline CLI read one
+schema.  Every node validates a change in full (a value alone, then the
+physical model it implies) and refuses it through the normal
+``set_parameters`` result, keeping its last good state.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from typing import Callable, Iterable
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..model.parameters import SPECS, ParameterError, validate_value
+
+# Topic names (relative, so namespaces and remapping work).
+ROAD_TOPIC = 'road/profile'
+FORCE_TOPIC = 'ride/contact_force'
+ACCEL_TOPIC = 'ride/body_acceleration'
+STATE_TOPIC = 'ride/state'
+STATS_TOPIC = 'ride/statistics'
+SPECTRUM_TOPIC = 'ride/spectrum'
+
+#: Reliable, keep-last 1000: road and ride streams must be lossless in faster-than-real-time bursts.
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+#: Reports (statistics, spectra): reliable, small queue.
+REPORT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST)
+
+
+def descriptor(name: str, read_only: bool = False) -> ParameterDescriptor:
+    """ParameterDescriptor for schema entry ``name`` (description, unit, range)."""
+    spec = SPECS[name]
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    d = ParameterDescriptor(name=name, description=spec.description + unit, read_only=read_only)
+    if spec.choices is not None:
+        d.type = ParameterType.PARAMETER_STRING
+        d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
+        d.type = ParameterType.PARAMETER_INTEGER
+        lo = int(spec.minimum) if spec.minimum is not None else -(2 ** 31)
+        hi = int(spec.maximum) if spec.maximum is not None else 2 ** 31 - 1
+        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=0)]
+    else:
+        d.type = ParameterType.PARAMETER_DOUBLE
+        lo = spec.minimum if spec.minimum is not None else -math.inf
+        hi = spec.maximum if spec.maximum is not None else math.inf
+        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+        d.additional_constraints = f'allowed range {spec.range_text} {spec.unit}'.strip()
+    return d
+
+
+class SchemaParameters:
+    """Declares schema parameters on ``node`` and validates every change.
+
+    ``check(values)`` receives the full candidate set (current values with the
+    change applied) and raises :class:`ParameterError` to refuse it;
+    ``apply(values, changed)`` runs after an accepted change.
+    """
+
+    def __init__(self, node: Node, names: Iterable[str], check: Callable[[dict], None],
+                 apply: Callable[[dict, set], None], read_only: Iterable[str] = ()):
+        self.node, self.names = node, list(names)
+        self._check, self._apply = check, apply
+        self.values: dict = {name: SPECS[name].default for name in self.names}
+        read_only = set(read_only)
+        # registered before declaring so that initial overrides (YAML, -p) are checked too;
+        # while declaring, each value is checked alone, the whole set once all are known
+        self._declaring = True
+        node.add_on_set_parameters_callback(self._on_set)
+        for name in self.names:
+            p = node.declare_parameter(name, SPECS[name].default, descriptor(name, name in read_only))
+            self.values[name] = validate_value(name, p.value)
+        self._declaring = False
+        self._check(dict(self.values))
+        node.add_post_set_parameters_callback(self._on_post_set)
+
+    def _on_set(self, params) -> SetParametersResult:
+        cand = dict(self.values)
+        try:
+            for p in params:
+                if p.name in SPECS and p.name in self.names:
+                    value = p.value
+                    if SPECS[p.name].choices is None and isinstance(value, int) and \
+                            not isinstance(value, bool) and not isinstance(SPECS[p.name].default, int):
+                        value = float(value)
+                    cand[p.name] = validate_value(p.name, value)
+            if not self._declaring:
+                self._check(cand)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _on_post_set(self, params) -> None:
+        changed = set()
+        for p in params:
+            if p.name in self.names:
+                self.values[p.name] = validate_value(p.name, p.value)
+                changed.add(p.name)
+        if changed:
+            self._apply(dict(self.values), changed)
+
+
+def run_node(factory: Callable[[], Node], args=None) -> int:
+    """init, spin an EventsExecutor, shutdown.  A bad startup parameter exits 2 with its message."""
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=sys.argv if args is None else args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except (ParameterError, rclpy.exceptions.InvalidParameterValueException) as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        # EventsExecutor.spin() (rclpy 9.1) runs a timer once and then stalls; spin_once with a
+        # timeout is reliable, so the loop is ours
+        while rclpy.ok():
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except rclpy._rclpy_pybind11.RCLError:
+                if rclpy.ok():
+                    raise
+                break              # shut down by a signal while a callback was publishing
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return 0
+
+
+def make_executor():
+    """EventsExecutor where available (keeps up at kHz rates on 2 cores), else single-threaded."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except ImportError:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+
+
+def stamp_to_sec(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def sec_to_stamp(t: float, msg_stamp) -> None:
+    """Write time ``t`` (s) into a builtin_interfaces/Time."""
+    ns = int(round(t * 1e9))
+    msg_stamp.sec, msg_stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000

@@ -1,0 +1,147 @@
+"""road_profile_publisher: the road under the tire, from a road PSD, at the vehicle's speed.
+
+The road is synthesized once in the distance domain
+(:func:`ros2_tire_ride.model.road.synthesize_road`, seeded, periodic with
+``road.length``), so it is the same road at any speed; the node samples it at
+x(t) = integral of v dt at ``road.sample_rate`` and publishes
+``road/profile`` (RoadProfile: distance, elevation Z_r, elevation rate
+v dZ_r/dx, speed).
+
+Time.  With ``publish_clock: true`` the node is the suite's clock: it advances
+simulated time at ``clock_rate`` times wall time and publishes ``/clock``, so
+nodes with ``use_sim_time: true`` run faster (or slower) than real time.
+Otherwise samples are stamped on the node's clock (wall, or ``/clock`` from a
+bag player when ``use_sim_time`` is set); a clock that jumps back (bag loop)
+restarts the sample grid at the new time.
+
+Runtime changes: ``speed`` (the distance keeps integrating), the road model,
+seed and band (the road is re-synthesized; the distance is kept).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from rcl_interfaces.msg import ParameterDescriptor
+
+from ros2_tire_ride_msgs.msg import RoadProfile
+
+from ..model.parameters import ParameterError
+from ..model.road import road_psd_from_model, synthesize_road
+from .common import ROAD_TOPIC, STREAM_QOS, SchemaParameters, run_node, sec_to_stamp
+
+ROAD_PARAMS = ('speed', 'road.model', 'road.seed', 'road.sample_rate', 'road.length',
+               'road.n_min', 'road.n_max')
+TICK_S = 0.005           # wall period of the publishing loop
+CLOCK_START_S = 1.0      # simulated time of the first sample when driving /clock
+
+
+def build_road(values: dict):
+    """The synthesized road for the ``road.*`` values (dx = 0.2 / n_max, within the synthesizer's limit)."""
+    n_max = float(values['road.n_max'])
+    return synthesize_road(road_psd_from_model(values['road.model']), float(values['road.length']),
+                           0.2 / n_max, int(values['road.seed']), float(values['road.n_min']), n_max)
+
+
+class RoadProfilePublisher(Node):
+    """Publishes RoadProfile samples at a fixed rate; optionally drives /clock."""
+
+    def __init__(self):
+        super().__init__('road_profile_publisher')
+        self.publish_clock = self.declare_parameter(
+            'publish_clock', False, ParameterDescriptor(
+                description='drive /clock with simulated time (the other nodes set use_sim_time)',
+                read_only=True)).value
+        self.clock_rate = self.declare_parameter(
+            'clock_rate', 1.0, ParameterDescriptor(
+                description='simulated seconds per wall second when publish_clock is true [-]',
+                read_only=True)).value
+        if not (isinstance(self.clock_rate, (int, float)) and 0 < self.clock_rate <= 1000):
+            raise ParameterError('clock_rate', f'{self.clock_rate!r} is outside the allowed range (0, 1000]')
+        self.frame_id = self.declare_parameter(
+            'frame_id', 'road', ParameterDescriptor(description='frame_id of road/profile')).value
+        self.road = None
+        self.params = SchemaParameters(self, ROAD_PARAMS, self._check, self._apply)
+        self.road = build_road(self.params.values)
+        self.speed = float(self.params.values['speed'])
+        self.rate = float(self.params.values['road.sample_rate'])
+        self.pub = self.create_publisher(RoadProfile, ROAD_TOPIC, STREAM_QOS)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.publish_clock else None
+        self.distance = 0.0
+        self.t_next = None        # time of the next sample, s
+        self.k = 0
+        self.published = 0
+        self.wall_start = time.monotonic()
+        self.sim_now = CLOCK_START_S
+        self.timer = self.create_timer(TICK_S, self._tick, clock=self._wall_clock())
+        self.get_logger().info(
+            f'road {self.params.values["road.model"]} seed {self.road.seed}, {self.rate:g} Hz, '
+            f'speed {self.speed:g} m/s' + (f', driving /clock at {self.clock_rate:g}x' if self.publish_clock else ''))
+
+    def _wall_clock(self):
+        from rclpy.clock import Clock as RClock, ClockType
+        return RClock(clock_type=ClockType.STEADY_TIME) if self.publish_clock else None
+
+    # ---- parameters
+    def _check(self, values):
+        n_min, n_max = float(values['road.n_min']), float(values['road.n_max'])
+        if not n_min < n_max:
+            raise ParameterError('road.n_min', f'{n_min:g} must be below road.n_max = {n_max:g} cycle/m')
+        if float(values['road.length']) * n_min < 1.0:
+            raise ParameterError('road.length', f'{values["road.length"]:g} m is shorter than one wavelength '
+                                 f'of road.n_min = {n_min:g} cycle/m')
+
+    def _apply(self, values, changed):
+        if changed & {'road.model', 'road.seed', 'road.length', 'road.n_min', 'road.n_max'}:
+            self.road = build_road(values)
+            self.get_logger().info(f'road re-synthesized: {values["road.model"]}, seed {values["road.seed"]}')
+        self.speed = float(values['speed'])
+        if 'road.sample_rate' in changed:
+            self.rate = float(values['road.sample_rate'])
+            self.t_next = None       # restart the grid at the current time
+
+    # ---- publishing
+    def _now(self) -> float:
+        if self.publish_clock:
+            wall = time.monotonic() - self.wall_start
+            return CLOCK_START_S + self.clock_rate * wall
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _tick(self):
+        now = self._now()
+        dt = 1.0 / self.rate
+        if self.t_next is None or now < self.t_next - 1.0:
+            if self.t_next is not None:
+                self.get_logger().warning(f'clock jumped back to {now:.3f} s: restarting the sample grid')
+            self.t_next = math.ceil(now * self.rate) / self.rate if not self.publish_clock else CLOCK_START_S
+        max_batch = int(self.rate * 0.25) + 1       # never more than 0.25 s of samples per tick
+        n = 0
+        msg = RoadProfile()
+        msg.header.frame_id = self.frame_id
+        while self.t_next <= now and n < max_batch:
+            z, slope = self.road.evaluate(self.distance)
+            sec_to_stamp(self.t_next, msg.header.stamp)
+            msg.distance = float(self.distance)
+            msg.elevation = float(z)
+            msg.elevation_rate = float(self.speed * slope)
+            msg.speed = self.speed
+            self.pub.publish(msg)
+            self.distance += self.speed * dt
+            self.t_next += dt
+            n += 1
+        self.published += n
+        if self.clock_pub is not None and n:
+            c = Clock()
+            sec_to_stamp(self.t_next - dt, c.clock)
+            self.clock_pub.publish(c)
+
+
+def main(args=None):
+    return run_node(RoadProfilePublisher, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,242 @@
+"""spectral_analysis_node: rolling mean squares and spectra of the ride signals, beside the prediction.
+
+Subscribes ``ride/state`` and keeps, for T_z, T_x, Z_u (tire deflection),
+X_u, Z_s and a_s, the mean square over a sliding window of
+``spectral.window`` seconds (O(1) per sample) or exponentially weighted with
+that time constant (``spectral.averaging``).  Publishes at
+``spectral.report_rate`` a ``ride/statistics`` RideStatistics with the
+measured mean squares, RMS and the frequency-domain prediction for the speed
+in the messages and the node's tire/vehicle/road parameters (the same YAML as
+the other nodes), band-limited to what the simulated signals contain
+(:func:`ros2_tire_ride.model.statistics.prediction_band_hz`).  At
+``spectral.spectrum_rate`` it publishes one ``ride/spectrum`` Spectrum per
+signal (Welch, ``spectral.segment_length`` samples).
+
+Messages with non-finite values are dropped and counted; a stamp that goes
+back by more than ``model.max_gap`` (a looping bag) clears the statistics,
+smaller backwards stamps are dropped and counted.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import math
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from ros2_tire_ride_msgs.msg import RideState, RideStatistics, Spectrum
+
+from ..model.hybrid import HybridModel
+from ..model.parameters import ParameterError, hybrid_from_flat
+from ..model.road import road_psd_from_model
+from ..model.statistics import (SIGNAL_UNITS, SIGNALS, ExponentialMeanSquare, SlidingMeanSquare,
+                                predicted_mean_squares, prediction_band_hz, welch_psd)
+from .common import (REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC, STREAM_QOS, SchemaParameters,
+                     run_node, stamp_to_sec)
+
+SPECTRAL_PARAMS = ('spectral.window', 'spectral.averaging', 'spectral.report_rate', 'spectral.spectrum_rate',
+                   'spectral.segment_length', 'road.model', 'road.n_min', 'road.n_max',
+                   'tire.a', 'tire.b', 'tire.h', 'tire.rho', 'tire.E', 'tire.p', 'tire.eta',
+                   'vehicle.m_s', 'vehicle.m_w', 'vehicle.k', 'vehicle.c', 'model.harmonics',
+                   'model.max_frequency', 'model.integration_rate', 'model.publish_rate',
+                   'model.speed_tolerance', 'model.max_gap')
+FIELDS = {'T_z': 't_z', 'T_x': 't_x', 'Z_u': 'tire_deflection', 'X_u': 'x_u', 'Z_s': 'z_s', 'a_s': 'a_s'}
+# model output names of the hybrid model for each analysed signal
+MODEL_NAMES = {'T_z': 'T_z', 'T_x': 'T_x', 'Z_u': 'Z_u', 'X_u': 'X_u', 'Z_s': 'Z_s', 'a_s': 'a_s'}
+
+
+def prediction(values: dict, speed: float):
+    """(band_hz, {signal: predicted mean square}) for schema ``values`` at ``speed`` (m/s).
+
+    Uses the truncated modal model's FRF: the one the hybrid-model node integrates.
+    """
+    model = HybridModel(hybrid_from_flat(values, speed=speed), int(values['model.harmonics']),
+                        float(values['model.max_frequency']))
+    band = prediction_band_hz(speed, float(values['road.n_min']), float(values['road.n_max']),
+                              float(values['model.integration_rate']))
+    if speed <= 0 or band[1] <= band[0]:
+        return band, {s: 0.0 for s in SIGNALS}
+    poles = model.modal.lam
+    ms = predicted_mean_squares(model.modal.frf, road_psd_from_model(values['road.model']), speed, band,
+                                poles=poles[np.abs(poles.imag) > 0])
+    return band, {s: float(ms[MODEL_NAMES[s]]) for s in SIGNALS}
+
+
+class SpectralAnalysisNode(Node):
+    """Rolling statistics of ride/state, published beside the model's prediction."""
+
+    def __init__(self):
+        super().__init__('spectral_analysis_node')
+        self.stats = None
+        self.params = SchemaParameters(self, SPECTRAL_PARAMS, self._check, self._apply)
+        self.counters = {'received': 0, 'dropped_nonfinite': 0, 'dropped_backwards': 0, 'resets': 0}
+        self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+        self._pending = None
+        self._pred_speed = None
+        self._pred = None              # (band, dict)
+        self._dirty = True
+        self._speed = None
+        self._t_last = None
+        self._configure(self.params.values)
+        self.pub_stats = self.create_publisher(RideStatistics, STATS_TOPIC, REPORT_QOS)
+        self.pub_spec = self.create_publisher(Spectrum, SPECTRUM_TOPIC, REPORT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.sub = self.create_subscription(RideState, STATE_TOPIC, self._on_state, STREAM_QOS)
+        self._timers = []
+        self._make_timers()
+
+    # ---- configuration
+    def _check(self, values):
+        hybrid_from_flat(values, speed=0.0)
+        if float(values['road.n_min']) >= float(values['road.n_max']):
+            raise ParameterError('road.n_min', f'{values["road.n_min"]:g} must be below road.n_max = '
+                                 f'{values["road.n_max"]:g} cycle/m')
+        n = round(float(values['spectral.window']) * float(values['model.publish_rate']))
+        if n < 2:
+            raise ParameterError('spectral.window', f'{values["spectral.window"]:g} s holds fewer than 2 '
+                                 f'samples at model.publish_rate = {values["model.publish_rate"]:g} Hz')
+
+    def _configure(self, values):
+        self.fs = float(values['model.publish_rate'])
+        self.window = float(values['spectral.window'])
+        self.averaging = values['spectral.averaging']
+        n = int(round(self.window * self.fs))
+        if self.averaging == 'sliding':
+            self.stats = SlidingMeanSquare(n, len(SIGNALS))
+        else:
+            self.stats = ExponentialMeanSquare(self.window, 1.0 / self.fs, len(SIGNALS))
+        self.history = SlidingMeanSquare(n, len(SIGNALS))   # raw samples kept for Welch (stored squared? no)
+        self._raw = np.zeros((n, len(SIGNALS)))
+        self._raw_pos = 0
+        self._raw_count = 0
+
+    def _make_timers(self):
+        for t in self._timers:
+            self.destroy_timer(t)
+        v = self.params.values
+        self._timers = [self.create_timer(1.0 / float(v['spectral.report_rate']), self._report),
+                        self.create_timer(1.0 / float(v['spectral.spectrum_rate']), self._spectra),
+                        self.create_timer(1.0, self._diagnostics)]
+
+    def _apply(self, values, changed):
+        if changed & {'spectral.window', 'spectral.averaging', 'model.publish_rate'}:
+            self._configure(values)
+        if changed & {'spectral.report_rate', 'spectral.spectrum_rate'}:
+            self._make_timers()
+        if changed - {'spectral.window', 'spectral.averaging', 'spectral.report_rate',
+                      'spectral.spectrum_rate', 'spectral.segment_length'}:
+            self._dirty = True
+
+    # ---- prediction off the hot path
+    def _update_prediction(self):
+        if self._pending is not None:
+            fut, speed = self._pending
+            if fut.done():
+                self._pending = None
+                try:
+                    self._pred = fut.result()
+                    self._pred_speed = speed
+                except (ParameterError, ValueError) as exc:
+                    self.get_logger().error(f'prediction for {speed:g} m/s failed: {exc}')
+                    self._pred, self._pred_speed = None, speed
+        if self._pending is None and self._speed is not None:
+            tol = float(self.params.values['model.speed_tolerance'])
+            if self._dirty or self._pred_speed is None or abs(self._speed - self._pred_speed) > tol:
+                self._dirty = False
+                self._pending = (self._pool.submit(prediction, dict(self.params.values), self._speed), self._speed)
+
+    # ---- samples
+    def _on_state(self, msg: RideState):
+        c = self.counters
+        y = np.array([getattr(msg, FIELDS[s]) for s in SIGNALS])
+        t = stamp_to_sec(msg.header.stamp)
+        if not (np.all(np.isfinite(y)) and math.isfinite(msg.speed)):
+            c['dropped_nonfinite'] += 1
+            return
+        if self._t_last is not None and t <= self._t_last:
+            if t < self._t_last - float(self.params.values['model.max_gap']):
+                c['resets'] += 1
+                self.stats.reset()
+                self._raw_count = self._raw_pos = 0
+            else:
+                c['dropped_backwards'] += 1
+                return
+        self._t_last = t
+        c['received'] += 1
+        self._speed = msg.speed
+        self.stats.update(y)
+        self._raw[self._raw_pos] = y
+        self._raw_pos = (self._raw_pos + 1) % self._raw.shape[0]
+        self._raw_count = min(self._raw_count + 1, self._raw.shape[0])
+
+    def window_samples(self) -> np.ndarray:
+        """Raw samples in the window, oldest first."""
+        if self._raw_count < self._raw.shape[0]:
+            return self._raw[:self._raw_count]
+        return np.roll(self._raw, -self._raw_pos, axis=0)
+
+    # ---- reports
+    def _report(self):
+        self._update_prediction()
+        if self._raw_count == 0:
+            return
+        msg = RideStatistics()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.window_length = self.window
+        msg.sample_count = int(self.stats.count if self.averaging == 'sliding' else self._raw_count)
+        msg.averaging = self.averaging
+        msg.signal_names = list(SIGNALS)
+        msg.units = [SIGNAL_UNITS[s] for s in SIGNALS]
+        ms = self.stats.mean_square
+        msg.mean_squares = [float(x) for x in ms]
+        msg.rms = [float(math.sqrt(max(x, 0.0))) for x in ms]
+        if self._pred is not None:
+            band, pred = self._pred
+            msg.predicted_mean_squares = [pred[s] for s in SIGNALS]
+            msg.band_min_hz, msg.band_max_hz = float(band[0]), float(band[1])
+            msg.speed = float(self._pred_speed)
+        else:
+            msg.predicted_mean_squares = [math.nan] * len(SIGNALS)
+            msg.band_min_hz = msg.band_max_hz = math.nan
+            msg.speed = float(self._speed if self._speed is not None else math.nan)
+        self.pub_stats.publish(msg)
+
+    def _spectra(self):
+        data = self.window_samples()
+        seg = int(self.params.values['spectral.segment_length'])
+        if data.shape[0] < min(seg, 16):
+            return
+        stamp = self.get_clock().now().to_msg()
+        for j, name in enumerate(SIGNALS):
+            f, p, n_avg = welch_psd(data[:, j], self.fs, seg)
+            s = Spectrum()
+            s.header.stamp = stamp
+            s.signal, s.unit = name, SIGNAL_UNITS[name]
+            s.frequency, s.psd = f.tolist(), p.tolist()
+            s.segment_length, s.averages, s.sample_rate = int(min(seg, data.shape[0])), int(n_avg), self.fs
+            self.pub_spec.publish(s)
+
+    def _diagnostics(self):
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        st = DiagnosticStatus(name=f'{self.get_name()}: ride/state input', hardware_id='spectral_analysis')
+        bad = self.counters['dropped_nonfinite'] + self.counters['dropped_backwards']
+        st.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+        st.message = 'messages dropped' if bad else 'ok'
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in self.counters.items()]
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def destroy_node(self):
+        if getattr(self, '_pool', None) is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        return super().destroy_node()
+
+
+def main(args=None):
+    return run_node(SpectralAnalysisNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
