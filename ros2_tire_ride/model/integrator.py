@@ -68,6 +68,7 @@ class RideOutput:
     speed: float
     omega_bar: float
     names: tuple = field(default=())
+    t_ns: int | None = None      # stamp in integer ns (set by push_ns)
 
     def __getitem__(self, name):
         return float(self.y[self.names.index(name)])
@@ -92,6 +93,7 @@ class RideIntegrator:
         self._t0 = None           # grid origin
         self._z = None            # modal state at the current knot
         self._u = (0.0, 0.0)      # road (elevation, rate) at the current knot
+        self._origin_ns = None    # first stamp seen by push_ns
 
     def _install(self, model: HybridModel):
         self.model = model
@@ -130,6 +132,19 @@ class RideIntegrator:
         else:
             self._install(model)
         self.counters.swaps += 1
+
+    def push_ns(self, stamp_ns: int, z: float, zd: float, speed: float) -> list[RideOutput]:
+        """:meth:`push` for an integer-nanosecond stamp (ROS time); outputs get ``t_ns``.
+
+        Times are taken relative to the first stamp seen, so that wall-clock
+        stamps (~1.8e9 s) keep sub-nanosecond resolution in the float arithmetic.
+        """
+        if self._origin_ns is None:
+            self._origin_ns = int(stamp_ns)
+        outs = self.push((int(stamp_ns) - self._origin_ns) * 1e-9, z, zd, speed)
+        for o in outs:
+            o.t_ns = self._origin_ns + int(round(o.t * 1e9))
+        return outs
 
     def push(self, t: float, z: float, zd: float, speed: float) -> list[RideOutput]:
         """Add one road sample (stamp s, elevation m, rate m/s, speed m/s); return new outputs."""

@@ -25,7 +25,7 @@ forward speed ``v`` (m/s).
   ``2 int_{0.1}^{1000} |H|^2 S_r d omega``, i.e. by integrating S_r over
   negative and positive omega (see :mod:`~ros2_tire_ride.model.response`).
   Its one-sided spatial PSD is therefore ``G_d(n) = 4 pi 3.37e-6 (2 pi n)^-2.01``
-  (about 6.8e-5 m^3 at n0 = 0.1 cycle/m, between ISO classes A and B).
+  (about 1.08e-4 m^3 at n0 = 0.1 cycle/m, between ISO classes B and C).
 
 Synthesis
 ---------

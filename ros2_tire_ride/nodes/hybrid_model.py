@@ -31,8 +31,7 @@ from ros2_tire_ride_msgs.msg import RideState, RoadProfile
 from ..model.hybrid import HybridModel
 from ..model.integrator import RideIntegrator
 from ..model.parameters import ParameterError, hybrid_from_flat
-from .common import (ACCEL_TOPIC, FORCE_TOPIC, ROAD_TOPIC, STATE_TOPIC, STREAM_QOS, SchemaParameters,
-                     run_node, sec_to_stamp, stamp_to_sec)
+from .common import ACCEL_TOPIC, FORCE_TOPIC, ROAD_TOPIC, STATE_TOPIC, STREAM_QOS, SchemaParameters, run_node
 
 MODEL_PARAMS = ('speed', 'tire.a', 'tire.b', 'tire.h', 'tire.rho', 'tire.E', 'tire.p', 'tire.eta',
                 'vehicle.m_s', 'vehicle.m_w', 'vehicle.k', 'vehicle.c', 'model.harmonics',
@@ -144,14 +143,15 @@ class HybridModelNode(Node):
                 self.get_logger().warning(f'road speed {speed:g} m/s refused: {exc}', throttle_duration_sec=5.0)
             else:
                 self._request(speed)
-        outs = integ.push(stamp_to_sec(msg.header.stamp), msg.elevation, msg.elevation_rate, speed)
+        outs = integ.push_ns(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                            msg.elevation, msg.elevation_rate, speed)
         for out in outs:
             self._publish(out)
 
     def _publish(self, out):
         y = dict(zip(out.names, out.y.tolist()))
         w = WrenchStamped()
-        sec_to_stamp(out.t, w.header.stamp)
+        w.header.stamp.sec, w.header.stamp.nanosec = divmod(out.t_ns, 1_000_000_000)
         w.header.frame_id = self.contact_frame_id
         w.wrench.force.x, w.wrench.force.z = y['T_x'], y['T_z']
         a = AccelStamped()

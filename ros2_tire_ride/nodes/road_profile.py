@@ -23,7 +23,6 @@ import math
 import time
 
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from rcl_interfaces.msg import ParameterDescriptor
 
@@ -31,7 +30,7 @@ from ros2_tire_ride_msgs.msg import RoadProfile
 
 from ..model.parameters import ParameterError
 from ..model.road import road_psd_from_model, synthesize_road
-from .common import ROAD_TOPIC, STREAM_QOS, SchemaParameters, run_node, sec_to_stamp
+from .common import ROAD_TOPIC, STREAM_QOS, SchemaParameters, run_node
 
 ROAD_PARAMS = ('speed', 'road.model', 'road.seed', 'road.sample_rate', 'road.length',
                'road.n_min', 'road.n_max')
@@ -101,7 +100,8 @@ class RoadProfilePublisher(Node):
         self.speed = float(values['speed'])
         if 'road.sample_rate' in changed:
             self.rate = float(values['road.sample_rate'])
-            self.t_next = None       # restart the grid at the current time
+            if self.t_next is not None:     # new grid from the next sample on, no jump in time
+                self._origin_ns, self.k = int(round(self.t_next * 1e9)), 0
 
     # ---- publishing
     def _now(self) -> float:
@@ -112,30 +112,37 @@ class RoadProfilePublisher(Node):
 
     def _tick(self):
         now = self._now()
-        dt = 1.0 / self.rate
+        rate = self.rate
+        # sample k of the current grid is at origin + k / rate (integer ns, no drift)
         if self.t_next is None or now < self.t_next - 1.0:
             if self.t_next is not None:
                 self.get_logger().warning(f'clock jumped back to {now:.3f} s: restarting the sample grid')
-            self.t_next = math.ceil(now * self.rate) / self.rate if not self.publish_clock else CLOCK_START_S
-        max_batch = int(self.rate * 0.25) + 1       # never more than 0.25 s of samples per tick
+            start = CLOCK_START_S if self.publish_clock else math.ceil(now * rate) / rate
+            self._origin_ns, self.k = int(round(start * 1e9)), 0
+            self.t_next = start
+        dt = 1.0 / rate
+        max_batch = int(rate * 0.25) + 1       # never more than 0.25 s of samples per tick
         n = 0
         msg = RoadProfile()
         msg.header.frame_id = self.frame_id
         while self.t_next <= now and n < max_batch:
             z, slope = self.road.evaluate(self.distance)
-            sec_to_stamp(self.t_next, msg.header.stamp)
+            ns = self._origin_ns + int(round(self.k * 1e9 / rate))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
             msg.distance = float(self.distance)
             msg.elevation = float(z)
             msg.elevation_rate = float(self.speed * slope)
             msg.speed = self.speed
             self.pub.publish(msg)
             self.distance += self.speed * dt
-            self.t_next += dt
+            self.k += 1
+            self.t_next = (self._origin_ns + self.k * 1e9 / rate) * 1e-9
             n += 1
         self.published += n
         if self.clock_pub is not None and n:
             c = Clock()
-            sec_to_stamp(self.t_next - dt, c.clock)
+            ns = self._origin_ns + int(round((self.k - 1) * 1e9 / rate))
+            c.clock.sec, c.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
             self.clock_pub.publish(c)
 
 

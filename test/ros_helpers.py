@@ -1,0 +1,102 @@
+"""Helpers for tests with real node processes over real DDS (loopback only, see conftest.py)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config' / 'ride.yaml'
+BIN = Path(sys.executable).parent
+
+
+class NodeProcess:
+    """A node executable in its own process group; output captured to a file."""
+
+    def __init__(self, name: str, *ros_args: str, params_file=CONFIG, log_dir=None):
+        self.name = name
+        args = [str(BIN / name), '--ros-args']
+        if params_file is not None:
+            args += ['--params-file', str(params_file)]
+        args += list(ros_args)
+        self.log_path = Path(log_dir or '/tmp') / f'{name}-{os.getpid()}-{time.monotonic_ns()}.log'
+        self.log = open(self.log_path, 'w')
+        self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT, env=dict(os.environ),
+                                     start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> str:
+        self.log.flush()
+        return self.log_path.read_text()
+
+    def stop(self, sig=signal.SIGINT, timeout=5.0) -> int:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        self.log.close()
+        return self.proc.returncode
+
+
+class Probe:
+    """A test-side rclpy node with its own executor; spin for a while or until a condition holds."""
+
+    def __init__(self, name='probe', use_sim_time=False):
+        from ros2_tire_ride.nodes.common import make_executor
+        self.node = Node(name, parameter_overrides=[] if not use_sim_time else
+                         [rclpy.parameter.Parameter('use_sim_time', value=True)])
+        self.executor = make_executor()
+        self.executor.add_node(self.node)
+
+    def spin_for(self, seconds: float):
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_until(self, cond, timeout: float, step=0.02) -> bool:
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if cond():
+                return True
+            self.executor.spin_once(timeout_sec=step)
+        return cond()
+
+    def wait_future(self, fut, timeout=10.0):
+        ok = self.spin_until(fut.done, timeout)
+        assert ok, 'service call timed out'
+        return fut.result()
+
+    def destroy(self):
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+def parameter_client(probe: Probe, node_name: str):
+    from rclpy.parameter_client import AsyncParameterClient
+    client = AsyncParameterClient(probe.node, node_name)
+    assert probe.spin_until(lambda: client.services_are_ready(), 20.0), f'{node_name}: no parameter services'
+    return client
+
+
+def set_parameter(probe: Probe, client, name, value):
+    """Set one parameter; return the SetParametersResult."""
+    from rclpy.parameter import Parameter
+    fut = client.set_parameters([Parameter(name, value=value)])
+    return probe.wait_future(fut).results[0]
+
+
+def get_parameter(probe: Probe, client, name):
+    from rclpy.parameter import parameter_value_to_python
+    fut = client.get_parameters([name])
+    return parameter_value_to_python(probe.wait_future(fut).values[0])

@@ -1,0 +1,88 @@
+"""road_profile_publisher in its own process: parameters, refusals, content and rate."""
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+
+from ros2_tire_ride.model.parameters import load_parameter_file
+from ros2_tire_ride.nodes.common import ROAD_TOPIC, STREAM_QOS
+from ros2_tire_ride.nodes.road_profile import build_road
+from ros2_tire_ride_msgs.msg import RoadProfile
+
+from ros_helpers import CONFIG, NodeProcess, Probe, get_parameter, parameter_client, set_parameter
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+@pytest.fixture
+def road_node(ros):
+    proc = NodeProcess('road_profile_publisher')
+    probe = Probe('road_probe')
+    msgs = []
+    probe.node.create_subscription(RoadProfile, ROAD_TOPIC, msgs.append, STREAM_QOS)
+    yield proc, probe, msgs
+    probe.destroy()
+    assert proc.stop() == 0, proc.output()
+
+
+def test_parameters_declared_with_descriptors_and_refusals(road_node):
+    proc, probe, msgs = road_node
+    client = parameter_client(probe, 'road_profile_publisher')
+    fut = client.describe_parameters(['speed', 'road.model', 'road.sample_rate'])
+    desc = {d.name: d for d in probe.wait_future(fut).descriptors}
+    assert 'm/s' in desc['speed'].description
+    r = desc['speed'].floating_point_range[0]
+    assert (r.from_value, r.to_value) == (0.0, 100.0)
+    assert 'ISO 8608' in desc['road.model'].description
+    # out of range: refused through the normal result, old value kept
+    res = set_parameter(probe, client, 'speed', -3.0)
+    assert not res.successful and 'speed' in res.reason
+    res = set_parameter(probe, client, 'road.model', 'Z')
+    assert not res.successful and 'road.model' in res.reason and 'allowed' in res.reason
+    res = set_parameter(probe, client, 'road.n_min', 50.0)      # above n_max = 10
+    assert not res.successful and 'road.n' in res.reason
+    assert get_parameter(probe, client, 'speed') == pytest.approx(19.2)
+    assert get_parameter(probe, client, 'road.n_min') == pytest.approx(0.01)
+    # a good change is taken and shows up in the messages
+    res = set_parameter(probe, client, 'speed', 25.0)
+    assert res.successful, res.reason
+    n0 = len(msgs)
+    assert probe.spin_until(lambda: len(msgs) > n0 + 50 and msgs[-1].speed == 25.0, 10.0)
+    assert proc.alive()
+
+
+def test_content_matches_offline_road_and_rate(road_node):
+    proc, probe, msgs = road_node
+    assert probe.spin_until(lambda: len(msgs) > 200, 20.0), proc.output()
+    n0, t0 = len(msgs), time.monotonic()
+    probe.spin_for(3.0)
+    rate = (len(msgs) - n0) / (time.monotonic() - t0)
+    assert abs(rate - 1000.0) < 0.05 * 1000.0, rate              # within 5 % of road.sample_rate
+    road = build_road(load_parameter_file(CONFIG))
+    m = msgs[n0:]
+    x = np.array([k.distance for k in m])
+    z, slope = road.evaluate(x)
+    np.testing.assert_allclose([k.elevation for k in m], z, rtol=0, atol=1e-15)
+    np.testing.assert_allclose([k.elevation_rate for k in m], 19.2 * slope, rtol=1e-12, atol=1e-15)
+    # samples sit on a fixed grid: stamps 1 ms apart, distance 19.2 mm apart
+    t_ns = np.array([k.header.stamp.sec * 10**9 + k.header.stamp.nanosec for k in m], dtype=np.int64)
+    assert np.all(np.abs(np.diff(t_ns) - 1_000_000) <= 1)
+    assert np.allclose(np.diff(x), 19.2e-3, rtol=1e-9)
+    assert all(math.isfinite(k.elevation) for k in m) and m[0].header.frame_id == 'road'
+
+
+def test_bad_yaml_value_exits_with_the_parameter_name(ros, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(CONFIG.read_text().replace('speed: 19.2', 'speed: -4.0'))
+    proc = NodeProcess('road_profile_publisher', params_file=bad)
+    proc.proc.wait(20)
+    out = proc.output()
+    assert proc.proc.returncode == 2, out
+    assert 'speed' in out and 'Traceback' not in out

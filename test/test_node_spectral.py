@@ -1,0 +1,119 @@
+"""spectral_analysis_node in its own process: mean squares of known signals, spectra, bad input."""
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+
+from ros2_tire_ride.nodes.common import REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC, STREAM_QOS
+from ros2_tire_ride_msgs.msg import RideState, RideStatistics, Spectrum
+
+from ros_helpers import NodeProcess, Probe, parameter_client, set_parameter
+
+FS = 200.0           # model.publish_rate of config/ride.yaml
+WINDOW = 2.0         # s: 400 samples
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+@pytest.fixture
+def node(ros):
+    proc = NodeProcess('spectral_analysis_node', '-p', f'spectral.window:={WINDOW}',
+                       '-p', 'spectral.report_rate:=5.0', '-p', 'spectral.spectrum_rate:=2.0',
+                       '-p', 'spectral.segment_length:=200')
+    probe = Probe('spectral_probe')
+    pub = probe.node.create_publisher(RideState, STATE_TOPIC, STREAM_QOS)
+    stats, spectra, diags = [], [], []
+    probe.node.create_subscription(RideStatistics, STATS_TOPIC, stats.append, REPORT_QOS)
+    probe.node.create_subscription(Spectrum, SPECTRUM_TOPIC, spectra.append, REPORT_QOS)
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), proc.output()
+    yield proc, probe, pub, stats, spectra, diags
+    probe.destroy()
+    assert proc.stop() == 0, proc.output()
+
+
+AMPL = {'t_z': 300.0, 't_x': 40.0, 'tire_deflection': 2e-3, 'x_u': 1e-5, 'z_s': 0.01, 'a_s': 1.5}
+FREQ = {'t_z': 12.0, 't_x': 31.0, 'tire_deflection': 7.0, 'x_u': 3.0, 'z_s': 1.5, 'a_s': 20.0}
+
+
+def sample(k, bad=None):
+    m = RideState()
+    ns = 2_000_000_000 + k * 5_000_000
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    m.speed = 19.2
+    t = k / FS
+    for f, a in AMPL.items():
+        setattr(m, f, a * math.sin(2 * math.pi * FREQ[f] * t + 0.3))
+    if bad:
+        setattr(m, bad, math.nan)
+    return m
+
+
+def test_mean_squares_of_sines_and_spectrum_peaks(node):
+    proc, probe, pub, stats, spectra, diags = node
+    for k in range(1200):                                  # 6 s of samples, 3 windows
+        pub.publish(sample(k))
+        if k % 20 == 0:
+            time.sleep(0.002)
+    n_stats = len(stats)
+    assert probe.spin_until(lambda: len(stats) > n_stats + 1 and len(spectra) >= 6, 10.0), proc.output()
+    s = stats[-1]
+    assert s.signal_names == ['T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s'] and s.sample_count == 400
+    # integer number of periods in the 2 s window: mean square is exactly A^2/2
+    for name, field in zip(s.signal_names, ('t_z', 't_x', 'tire_deflection', 'x_u', 'z_s', 'a_s')):
+        j = s.signal_names.index(name)
+        assert s.mean_squares[j] == pytest.approx(AMPL[field] ** 2 / 2, rel=1e-9), name
+        assert s.rms[j] == pytest.approx(AMPL[field] / math.sqrt(2), rel=1e-9)
+    # prediction for the speed in the messages, over the road band at that speed
+    assert s.speed == pytest.approx(19.2) and all(p > 0 for p in s.predicted_mean_squares)
+    assert s.band_min_hz == pytest.approx(0.192) and s.band_max_hz == pytest.approx(192.0)
+    by_sig = {sp.signal: sp for sp in spectra[-6:]}
+    for name, field in zip(s.signal_names, ('t_z', 't_x', 'tire_deflection', 'x_u', 'z_s', 'a_s')):
+        sp = by_sig[name]
+        f, p = np.array(sp.frequency), np.array(sp.psd)
+        assert abs(f[np.argmax(p)] - FREQ[field]) <= FS / sp.segment_length
+        # Parseval: the PSD integrates to the mean square (Hann window leaks, 2 % is plenty)
+        assert np.sum(p) * (f[1] - f[0]) == pytest.approx(AMPL[field] ** 2 / 2, rel=0.02)
+        assert sp.sample_rate == FS and sp.averages >= 3
+
+
+def test_bad_messages_dropped_and_counted(node):
+    proc, probe, pub, stats, spectra, diags = node
+    for k in range(400):
+        pub.publish(sample(k, bad='t_z' if k in (10, 11, 12) else None))
+    pub.publish(sample(390))                               # stamp 45 ms back: dropped
+    for k in range(400, 800):
+        pub.publish(sample(k))
+        if k % 20 == 0:
+            time.sleep(0.002)
+
+    def counters():
+        for arr in reversed(diags):
+            for st in arr.status:
+                return {kv.key: kv.value for kv in st.values}
+        return {}
+    assert probe.spin_until(lambda: counters().get('dropped_nonfinite') == '3' and
+                            counters().get('dropped_backwards') == '1', 10.0), counters()
+    assert probe.spin_until(lambda: len(stats) > 0 and stats[-1].sample_count == 400, 5.0)
+    assert all(math.isfinite(x) for x in stats[-1].mean_squares)
+    assert proc.alive()
+
+
+def test_refused_parameters(node):
+    proc, probe, *_ = node
+    client = parameter_client(probe, 'spectral_analysis_node')
+    r = set_parameter(probe, client, 'spectral.window', 0.005)   # < 2 samples at 200 Hz
+    assert not r.successful and 'spectral.window' in r.reason
+    r = set_parameter(probe, client, 'spectral.averaging', 'median')
+    assert not r.successful and 'sliding' in r.reason
+    r = set_parameter(probe, client, 'spectral.averaging', 'exponential')
+    assert r.successful
+    assert proc.alive()
