@@ -278,8 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             module = importlib.import_module(mod)
         except ModuleNotFoundError as exc:
-            if exc.name != mod:
-                raise
+            if not (mod == exc.name or mod.startswith(f'{exc.name}.')):
+                raise             # the module exists but something it imports does not
             continue
         module.register(sub, common)
     return ap

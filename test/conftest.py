@@ -7,3 +7,15 @@ import random
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random().randint(1, 101)))
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def ros():
+    """rclpy initialised for the test module (imports rclpy only where a test asks for it)."""
+    import rclpy
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()

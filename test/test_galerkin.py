@@ -2,29 +2,12 @@
 import numpy as np
 import pytest
 
+from ros2_tire_ride import thesis_data
 from ros2_tire_ride.model import galerkin
 from ros2_tire_ride.model.parameters import HybridParameters, TireParameters, VehicleParameters
 
-# Table 4.1 (omega_bar = 0), columns n = 0..5, ascending per column (rad/s).
-TABLE_4_1 = {
-    0: [9.480, 583.877],
-    1: [8.739, 63.650, 141.822, 1302.540, 2316.856, 2510.260],
-    2: [8.577, 57.893, 140.525, 321.305, 427.245, 1649.652, 2289.179, 2578.853, 3852.260, 4317.903],
-    3: [8.508, 55.900, 140.266, 304.441, 425.583, 629.217, 718.655, 1790.868, 2282.010, 2637.716,
-        3771.079, 4351.090, 5715.085, 6236.691],
-    4: [8.400, 54.899, 140.173, 297.024, 425.097, 611.551, 717.349, 924.117, 1005.895, 1861.938,
-        2281.390, 2679.794, 3732.847, 4375.411, 5620.508, 6252.064, 7657.796, 8186.488],
-    5: [8.378, 54.303, 140.135, 292.876, 424.890, 602.829, 716.895, 907.141, 1004.832, 1217.920,
-        1296.345, 1905.483, 2284.443, 2710.364, 3710.664, 4392.647, 5570.825, 6263.629, 7560.753,
-        8194.657, 9628.651, 10151.570],
-}
-# Table 5.1 (exact solution), the two columns given.
-TABLE_5_1 = {
-    0: [8.380, 52.704, 140.054, 282.201, 424.466, 582.362, 716.056, 875.084, 1003.374, 1167.301,
-        1293.591],
-    100: [8.471, 54.726, 134.527, 283.939, 416.789, 542.085, 682.278, 822.770, 946.861, 1096.160,
-          1247.173],
-}
+# Reference cells printed in the thesis (Tables 4.1 and 5.1).
+TABLE_4_1, TABLE_5_1 = thesis_data.TABLE_4_1, thesis_data.TABLE_5_1
 # One cell of column n = 3 (3771.079) is 3.2e-3 rad/s (8.5e-7 relative) from this model while
 # all 29 other cells of columns 0..3 agree to the printed rounding (<= 5e-4): a misprint of the
 # last digit is the likely cause (README, thesis errata).
@@ -80,7 +63,7 @@ def test_frequencies_converge_from_above():
 def test_matrix_structure(omega_bar):
     p = HybridParameters(TireParameters(eta=1e-4), VehicleParameters(c=1600.0), omega_bar)
     cm = galerkin.complex_matrices(p, 6)
-    M, C, K = cm['M'], cm['C'], cm['K']
+    M = cm['M']
     scale = np.abs(M).max()
     assert np.allclose(M, M.conj().T, atol=1e-12 * scale)
     assert np.min(np.linalg.eigvalsh(M)) > 0

@@ -4,7 +4,6 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 
@@ -19,13 +18,6 @@ from ros_helpers import CONFIG, NodeProcess, Probe, parameter_client, set_parame
 
 SPEED = 19.2
 T0_NS = 5_000_000_000        # first road stamp, 5 s
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 @pytest.fixture(scope='module')

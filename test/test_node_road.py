@@ -4,7 +4,6 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 
 from ros2_tire_ride.model.parameters import load_parameter_file
 from ros2_tire_ride.nodes.common import ROAD_TOPIC, STREAM_QOS
@@ -12,13 +11,6 @@ from ros2_tire_ride.nodes.road_profile import build_road
 from ros2_tire_ride_msgs.msg import RoadProfile
 
 from ros_helpers import CONFIG, NodeProcess, Probe, get_parameter, parameter_client, set_parameter
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 @pytest.fixture

@@ -4,7 +4,6 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 
 from ros2_tire_ride.nodes.common import REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC, STREAM_QOS
@@ -14,13 +13,6 @@ from ros_helpers import NodeProcess, Probe, parameter_client, set_parameter
 
 FS = 200.0           # model.publish_rate of config/ride.yaml
 WINDOW = 2.0         # s: 400 samples
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 @pytest.fixture
@@ -64,7 +56,9 @@ def test_mean_squares_of_sines_and_spectrum_peaks(node):
         if k % 20 == 0:
             time.sleep(0.002)
     n_stats = len(stats)
-    assert probe.spin_until(lambda: len(stats) > n_stats + 1 and len(spectra) >= 6, 10.0), proc.output()
+    # the prediction is computed in the node's worker thread: wait for a report that has it
+    assert probe.spin_until(lambda: len(stats) > n_stats + 1 and len(spectra) >= 6 and
+                            math.isfinite(stats[-1].predicted_mean_squares[0]), 30.0), proc.output()
     s = stats[-1]
     assert s.signal_names == ['T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s'] and s.sample_count == 400
     # integer number of periods in the 2 s window: mean square is exactly A^2/2
@@ -105,6 +99,18 @@ def test_bad_messages_dropped_and_counted(node):
     assert probe.spin_until(lambda: len(stats) > 0 and stats[-1].sample_count == 400, 5.0)
     assert all(math.isfinite(x) for x in stats[-1].mean_squares)
     assert proc.alive()
+
+
+def test_report_rate(node):
+    proc, probe, pub, stats, spectra, diags = node
+    for k in range(100):
+        pub.publish(sample(k))
+    assert probe.spin_until(lambda: len(stats) > 0, 10.0)
+    n0, s0 = len(stats), len(spectra)
+    probe.spin_for(4.0)
+    # spectral.report_rate = 5 Hz, spectrum_rate = 2 Hz (x 6 signals): within 5 % over 4 s
+    assert abs((len(stats) - n0) - 20) <= 1, len(stats) - n0
+    assert abs((len(spectra) - s0) / 6 - 8) <= 0.5, len(spectra) - s0
 
 
 def test_refused_parameters(node):

@@ -66,7 +66,7 @@ def complex_matrices(params: HybridParameters, harmonics: int):
     if n < 0:
         raise ValueError('harmonics must be >= 0')
     t, v = params.tire, params.vehicle
-    a, EI, EA, rA, m_t = t.a, t.E * t.I, t.E * t.A, t.rho * t.A, t.m_t
+    a, EI, EA, m_t = t.a, t.E * t.I, t.E * t.A, t.m_t
     ob, N0 = params.omega_bar, params.N0
     m = np.arange(-n, n + 1)
     nh = m.size
