@@ -83,6 +83,9 @@ class Suite:
         ns = node.get_namespace().rstrip('/')
         while time.monotonic() < deadline:
             if all(node.count_subscribers(f'{ns}/{topic}') >= n for topic, n in self.wait_for):
+                # our graph view has the subscriptions; give the publishers' side of the
+                # discovery the same chance before the clock starts
+                time.sleep(1.0)
                 return
             if not all(self.alive().values()):
                 raise RuntimeError(f'a node exited during start-up: {self.alive()}')
