@@ -8,6 +8,8 @@
       model: thesis          # smooth road of eq. (6.16)
       seed: 1
       sample_rate: 1000.0    # Hz
+      events: ""             # e.g. "bump@200:0.05:0.5,pothole@400:-0.04:0.8" (kind@position:height:length, m)
+      profile_csv: ""        # measured profile replacing the synthesized road (docs/road_profile_csv.md)
     tire:
       a: 0.32                # m
       b: 0.16                # m

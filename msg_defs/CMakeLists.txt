@@ -10,6 +10,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RideState.msg"
   "msg/RideStatistics.msg"
   "msg/Spectrum.msg"
+  "msg/RideComfort.msg"
   DEPENDENCIES std_msgs
 )
 

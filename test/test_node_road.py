@@ -78,3 +78,23 @@ def test_bad_yaml_value_exits_with_the_parameter_name(ros, tmp_path):
     out = proc.output()
     assert proc.proc.returncode == 2, out
     assert 'speed' in out and 'Traceback' not in out
+
+
+def test_events_and_profile_through_parameters(road_node, tmp_path):
+    from ros2_tire_ride.model.road_events import road_from_values
+    proc, probe, msgs = road_node
+    client = parameter_client(probe, 'road_profile_publisher')
+    r = set_parameter(probe, client, 'road.events', 'bump@100:0.05:oops')
+    assert not r.successful and 'road.events' in r.reason
+    r = set_parameter(probe, client, 'road.profile_csv', str(tmp_path / 'missing.csv'))
+    assert not r.successful and 'missing.csv' in r.reason
+    spec = 'bump@40:0.05:2.0,pothole@60:-0.04:1.0'
+    assert set_parameter(probe, client, 'road.events', spec).successful
+    n0 = len(msgs)
+    assert probe.spin_until(lambda: len(msgs) > n0 + 500, 10.0)
+    values = load_parameter_file(CONFIG)
+    values['road.events'] = spec
+    road = road_from_values(values)
+    m = msgs[n0 + 100:]                       # after the change reached the publisher
+    x = np.array([k.distance for k in m])
+    np.testing.assert_allclose([k.elevation for k in m], road.evaluate(x)[0], rtol=0, atol=1e-15)

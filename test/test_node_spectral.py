@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 
-from ros2_tire_ride.nodes.common import REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC, STREAM_QOS
-from ros2_tire_ride_msgs.msg import RideState, RideStatistics, Spectrum
+from ros2_tire_ride.model.comfort import weighting_magnitude
+from ros2_tire_ride.nodes.common import (COMFORT_TOPIC, REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC,
+                                         STREAM_QOS)
+from ros2_tire_ride_msgs.msg import RideComfort, RideState, RideStatistics, Spectrum
 
 from ros_helpers import NodeProcess, Probe, parameter_client, set_parameter
 
@@ -23,6 +25,8 @@ def node(ros):
     probe = Probe('spectral_probe')
     pub = probe.node.create_publisher(RideState, STATE_TOPIC, STREAM_QOS)
     stats, spectra, diags = [], [], []
+    probe.comfort = []
+    probe.node.create_subscription(RideComfort, COMFORT_TOPIC, probe.comfort.append, REPORT_QOS)
     probe.node.create_subscription(RideStatistics, STATS_TOPIC, stats.append, REPORT_QOS)
     probe.node.create_subscription(Spectrum, SPECTRUM_TOPIC, spectra.append, REPORT_QOS)
     probe.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
@@ -77,6 +81,14 @@ def test_mean_squares_of_sines_and_spectrum_peaks(node):
         # Parseval: the PSD integrates to the mean square (Hann window leaks, 2 % is plenty)
         assert np.sum(p) * (f[1] - f[0]) == pytest.approx(AMPL[field] ** 2 / 2, rel=0.02)
         assert sp.sample_rate == FS and sp.averages >= 3
+    # ISO 2631-1: a_w of a sine is |Wk(f)| times its RMS (digital filter within 0.6 % at 200 Hz)
+    c = probe.comfort[-1]
+    expected = weighting_magnitude('Wk', [FREQ['a_s']])[0] * AMPL['a_s'] / math.sqrt(2)
+    assert c.weighting == 'Wk' and c.a_w == pytest.approx(expected, rel=0.01)
+    # since the start, including the filter's start-up transient: sqrt(2) plus a little
+    assert math.sqrt(2) * 0.99 < c.crest_factor < 2.0 and not c.crest_factor_exceeded
+    assert c.running_rms == pytest.approx(expected, rel=0.01) and c.mtvv >= c.running_rms
+    assert math.isfinite(c.a_w_predicted) and c.a_w_predicted > 0 and c.comfort_reactions
 
 
 def test_bad_messages_dropped_and_counted(node):
@@ -108,9 +120,10 @@ def test_report_rate(node):
     assert probe.spin_until(lambda: len(stats) > 0, 10.0)
     n0, s0 = len(stats), len(spectra)
     probe.spin_for(4.0)
-    # spectral.report_rate = 5 Hz, spectrum_rate = 2 Hz (x 6 signals): within 5 % over 4 s
+    # spectral.report_rate = 5 Hz: within 5 % over 4 s (20 +- 1); spectrum_rate = 2 Hz (x 6
+    # signals): 8, +-1 for where the 4-s window falls between ticks
     assert abs((len(stats) - n0) - 20) <= 1, len(stats) - n0
-    assert abs((len(spectra) - s0) / 6 - 8) <= 0.5, len(spectra) - s0
+    assert abs((len(spectra) - s0) / 6 - 8) <= 1, len(spectra) - s0
 
 
 def test_refused_parameters(node):

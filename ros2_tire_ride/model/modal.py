@@ -23,7 +23,8 @@ From the second-order model (6.13)-(6.14) M q'' + C q' + K q = b2 u'' + b1 u' + 
    and no horizontal hub restraint, which gives one real divergent
    hub-fore-aft/ring-spin root (about +0.33 omega_bar 1/s).  The thesis's
    frequency-domain analysis never sees it; a causal time-domain model must
-   leave it out.  Its share of each output is reported by
+   leave it out (its DC share goes to D0, so the model stays exact at
+   omega = 0).  Its share of each output is reported by
    :meth:`ModalModel.dropped_residues`.
 4. exact discretization for a fixed step h with a cubic Hermite road input
    (elevation and elevation rate at both ends of each step: the same C1
@@ -201,7 +202,9 @@ def modal_model(ss: StateSpace, max_frequency: float = np.inf, rigid_tol: float 
         if abs(li) < rigid_tol * scale:
             dropped['rigid'].append((li, residue))
         elif li.real > 1e-9 * scale:
+            # left out of the dynamics; its DC share kept so the model stays exact at w = 0
             dropped['unstable'].append((li, residue))
+            D0 += wt * np.real(-c * b / li)
         elif abs(li) > max_frequency:
             # c b / (jw - lam) = -c b / lam - jw c b / lam^2 + O((w / |lam|)^2)
             dropped['truncated'].append((li, residue))

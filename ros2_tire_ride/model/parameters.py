@@ -61,6 +61,8 @@ class ParameterSpec:
 
     @property
     def range_text(self) -> str:
+        if isinstance(self.default, str) and self.choices is None:
+            return 'any text'
         if self.choices is not None:
             return 'one of ' + ', '.join(self.choices)
         lo = '-inf' if self.minimum is None else f'{self.minimum:g}'
@@ -87,14 +89,23 @@ DEFAULT_ETA = 1.2e-4
 SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     # road / speed
     _p('speed', 19.2, 'm/s', 'forward speed v; omega_bar = v / a', 0.0, 100.0, min_exclusive=False),
-    _p('road.model', 'thesis', '', "road PSD: 'thesis' smooth road (eq. 6.16) or ISO 8608 class A..H",
-       choices=('thesis', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')),
+    _p('road.model', 'thesis', '', "road PSD: 'thesis' smooth road (eq. 6.16), ISO 8608 class A..H, "
+       "or 'none' (flat: events or a measured profile only)",
+       choices=('thesis', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H', 'none')),
     _p('road.seed', 1, '', 'seed of the road synthesis (same road at every speed)', 0, 2**31 - 1,
        min_exclusive=False),
     _p('road.sample_rate', 1000.0, 'Hz', 'road-profile publish rate', 1.0, 20000.0),
     _p('road.length', 20000.0, 'm', 'length of the synthesized road before it repeats', 10.0, 1e6),
     _p('road.n_min', 0.01, 'cycle/m', 'lowest spatial frequency synthesized', 1e-4, 10.0),
     _p('road.n_max', 10.0, 'cycle/m', 'highest spatial frequency synthesized', 1e-3, 1000.0),
+    _p('road.events', '', '', "discrete events on the road, 'kind@position:height:length,...' "
+       "(kind: bump, pothole, cleat, step; m), see model/road_events.py"),
+    _p('road.profile_csv', '', '', 'measured profile (CSV distance_m,elevation_m, docs/road_profile_csv.md) '
+       'replacing the synthesized road; empty: none'),
+    _p('road.profile_mode', 'stop', '', 'at the end of a measured profile: stop (hold) or loop',
+       choices=('stop', 'loop')),
+    _p('road.profile_interpolation', 'spline', '', 'interpolation of a measured profile',
+       choices=('spline', 'pchip')),
     # tire (ring), sec. 2.2
     _p('tire.a', 0.32, 'm', 'ring radius a', 0.05, 2.0),
     _p('tire.b', 0.16, 'm', 'tire (ring) width b', 0.01, 2.0),
@@ -143,6 +154,10 @@ def validate_value(name: str, value: Any) -> Any:
         if text not in spec.choices:
             raise ParameterError(name, f'{value!r} is not allowed; allowed: {spec.range_text}')
         return text
+    if isinstance(spec.default, str):            # free text (file names, event specs)
+        if not isinstance(value, str):
+            raise ParameterError(name, f'{value!r} is not a string')
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(name, f'{value!r} is not a number; allowed range {spec.range_text} {spec.unit}')
     if isinstance(spec.default, int) and not isinstance(spec.default, bool):

@@ -28,6 +28,7 @@ ACCEL_TOPIC = 'ride/body_acceleration'
 STATE_TOPIC = 'ride/state'
 STATS_TOPIC = 'ride/statistics'
 SPECTRUM_TOPIC = 'ride/spectrum'
+COMFORT_TOPIC = 'ride/comfort'
 
 #: Reliable, keep-last 1000: road and ride streams must be lossless in faster-than-real-time bursts.
 STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -45,6 +46,8 @@ def descriptor(name: str, read_only: bool = False) -> ParameterDescriptor:
     if spec.choices is not None:
         d.type = ParameterType.PARAMETER_STRING
         d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    elif isinstance(spec.default, str):
+        d.type = ParameterType.PARAMETER_STRING
     elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
         d.type = ParameterType.PARAMETER_INTEGER
         lo = int(spec.minimum) if spec.minimum is not None else -(2 ** 31)

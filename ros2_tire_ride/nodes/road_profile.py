@@ -29,20 +29,24 @@ from rcl_interfaces.msg import ParameterDescriptor
 from ros2_tire_ride_msgs.msg import RoadProfile
 
 from ..model.parameters import ParameterError
-from ..model.road import road_psd_from_model, synthesize_road
+from ..model.road_events import road_from_values
 from .common import ROAD_TOPIC, STREAM_QOS, SchemaParameters, run_node
 
 ROAD_PARAMS = ('speed', 'road.model', 'road.seed', 'road.sample_rate', 'road.length',
-               'road.n_min', 'road.n_max')
+               'road.n_min', 'road.n_max', 'road.events', 'road.profile_csv', 'road.profile_mode',
+               'road.profile_interpolation')
+ROAD_SHAPE = {'road.model', 'road.seed', 'road.length', 'road.n_min', 'road.n_max', 'road.events',
+              'road.profile_csv', 'road.profile_mode', 'road.profile_interpolation'}
 TICK_S = 0.005           # wall period of the publishing loop
 CLOCK_START_S = 1.0      # simulated time of the first sample when driving /clock
 
 
 def build_road(values: dict):
-    """The synthesized road for the ``road.*`` values (dx = 0.2 / n_max, within the synthesizer's limit)."""
-    n_max = float(values['road.n_max'])
-    return synthesize_road(road_psd_from_model(values['road.model']), float(values['road.length']),
-                           0.2 / n_max, int(values['road.seed']), float(values['road.n_min']), n_max)
+    """The road for the ``road.*`` values: synthesized (dx = 0.2 / n_max), measured profile, events.
+
+    Raises ParameterError (bad event spec, unreadable profile) so a change can be refused.
+    """
+    return road_from_values(values)
 
 
 class RoadProfilePublisher(Node):
@@ -77,7 +81,7 @@ class RoadProfilePublisher(Node):
         self.sim_now = CLOCK_START_S
         self.timer = self.create_timer(TICK_S, self._tick, clock=self._wall_clock())
         self.get_logger().info(
-            f'road {self.params.values["road.model"]} seed {self.road.seed}, {self.rate:g} Hz, '
+            f'road {self.params.values["road.model"]} seed {getattr(self.road, "seed", None)}, {self.rate:g} Hz, '
             f'speed {self.speed:g} m/s' + (f', driving /clock at {self.clock_rate:g}x' if self.publish_clock else ''))
 
     def _wall_clock(self):
@@ -92,11 +96,17 @@ class RoadProfilePublisher(Node):
         if float(values['road.length']) * n_min < 1.0:
             raise ParameterError('road.length', f'{values["road.length"]:g} m is shorter than one wavelength '
                                  f'of road.n_min = {n_min:g} cycle/m')
+        if self.road is not None and ({k: values[k] for k in ROAD_SHAPE} !=
+                                      {k: self.params.values[k] for k in ROAD_SHAPE}):
+            self._candidate_road = build_road(values)      # refuse what cannot be built, keep the old road
 
     def _apply(self, values, changed):
-        if changed & {'road.model', 'road.seed', 'road.length', 'road.n_min', 'road.n_max'}:
-            self.road = build_road(values)
-            self.get_logger().info(f'road re-synthesized: {values["road.model"]}, seed {values["road.seed"]}')
+        if changed & ROAD_SHAPE:
+            road = getattr(self, '_candidate_road', None)
+            self.road = road if road is not None else build_road(values)
+            self._candidate_road = None
+            self.get_logger().info(f'road rebuilt: {values["road.model"]}, seed {values["road.seed"]}, '
+                                   f'events {values["road.events"]!r}, profile {values["road.profile_csv"]!r}')
         self.speed = float(values['speed'])
         if 'road.sample_rate' in changed:
             self.rate = float(values['road.sample_rate'])

@@ -10,7 +10,10 @@ in the messages and the node's tire/vehicle/road parameters (the same YAML as
 the other nodes), band-limited to what the simulated signals contain
 (:func:`ros2_tire_ride.model.statistics.prediction_band_hz`).  At
 ``spectral.spectrum_rate`` it publishes one ``ride/spectrum`` Spectrum per
-signal (Welch, ``spectral.segment_length`` samples).
+signal (Welch, ``spectral.segment_length`` samples), and with each report a
+``ride/comfort`` RideComfort: ISO 2631-1 Wk-weighted a_s (a_w over the
+window beside its frequency-domain prediction, running RMS, MTVV, VDV, crest
+factor, the basic-method flags and the Annex C comfort reactions).
 
 Messages with non-finite values are dropped and counted; a stamp that goes
 back by more than ``model.max_gap`` (a looping bag) clears the statistics,
@@ -25,15 +28,16 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
-from ros2_tire_ride_msgs.msg import RideState, RideStatistics, Spectrum
+from ros2_tire_ride_msgs.msg import RideComfort, RideState, RideStatistics, Spectrum
 
+from ..model import comfort
 from ..model.hybrid import HybridModel
 from ..model.parameters import ParameterError, hybrid_from_flat
 from ..model.road import road_psd_from_model
 from ..model.statistics import (SIGNAL_UNITS, SIGNALS, ExponentialMeanSquare, SlidingMeanSquare,
                                 predicted_mean_squares, prediction_band_hz, welch_psd)
-from .common import (REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC, STREAM_QOS, SchemaParameters,
-                     run_node, stamp_to_sec)
+from .common import (COMFORT_TOPIC, REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC, STREAM_QOS,
+                     SchemaParameters, run_node, stamp_to_sec)
 
 SPECTRAL_PARAMS = ('spectral.window', 'spectral.averaging', 'spectral.report_rate', 'spectral.spectrum_rate',
                    'spectral.segment_length', 'road.model', 'road.n_min', 'road.n_max',
@@ -44,6 +48,7 @@ SPECTRAL_PARAMS = ('spectral.window', 'spectral.averaging', 'spectral.report_rat
 FIELDS = {'T_z': 't_z', 'T_x': 't_x', 'Z_u': 'tire_deflection', 'X_u': 'x_u', 'Z_s': 'z_s', 'a_s': 'a_s'}
 # model output names of the hybrid model for each analysed signal
 MODEL_NAMES = {'T_z': 'T_z', 'T_x': 'T_x', 'Z_u': 'Z_u', 'X_u': 'X_u', 'Z_s': 'Z_s', 'a_s': 'a_s'}
+WEIGHTING = 'Wk'     # ISO 2631-1, seated, vertical
 
 
 def prediction(values: dict, speed: float):
@@ -58,9 +63,17 @@ def prediction(values: dict, speed: float):
     if speed <= 0 or band[1] <= band[0]:
         return band, {s: 0.0 for s in SIGNALS}
     poles = model.modal.lam
-    ms = predicted_mean_squares(model.modal.frf, road_psd_from_model(values['road.model']), speed, band,
-                                poles=poles[np.abs(poles.imag) > 0])
-    return band, {s: float(ms[MODEL_NAMES[s]]) for s in SIGNALS}
+    poles = poles[np.abs(poles.imag) > 0]
+    road = road_psd_from_model(values['road.model'])
+    ms = predicted_mean_squares(model.modal.frf, road, speed, band, poles=poles)
+    out = {s: float(ms[MODEL_NAMES[s]]) for s in SIGNALS}
+    # ISO 2631-1 Wk-weighted body acceleration, over what the published samples can hold
+    band_w = (band[0], min(band[1], 0.5 * float(values['model.publish_rate'])))
+
+    def weighted(w):
+        return {'a_w': comfort.weight_frf(w / (2 * np.pi), model.modal.frf(w)['a_s'], WEIGHTING)}
+    out['a_w'] = float(np.sqrt(predicted_mean_squares(weighted, road, speed, band_w, poles=poles)['a_w']))
+    return band, out
 
 
 class SpectralAnalysisNode(Node):
@@ -81,6 +94,7 @@ class SpectralAnalysisNode(Node):
         self._configure(self.params.values)
         self.pub_stats = self.create_publisher(RideStatistics, STATS_TOPIC, REPORT_QOS)
         self.pub_spec = self.create_publisher(Spectrum, SPECTRUM_TOPIC, REPORT_QOS)
+        self.pub_comfort = self.create_publisher(RideComfort, COMFORT_TOPIC, REPORT_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.sub = self.create_subscription(RideState, STATE_TOPIC, self._on_state, STREAM_QOS)
         self._timers = []
@@ -106,10 +120,17 @@ class SpectralAnalysisNode(Node):
             self.stats = SlidingMeanSquare(n, len(SIGNALS))
         else:
             self.stats = ExponentialMeanSquare(self.window, 1.0 / self.fs, len(SIGNALS))
-        self.history = SlidingMeanSquare(n, len(SIGNALS))   # raw samples kept for Welch (stored squared? no)
         self._raw = np.zeros((n, len(SIGNALS)))
         self._raw_pos = 0
         self._raw_count = 0
+        self._reset_comfort()
+
+    def _reset_comfort(self):
+        # a_s is weighted in blocks at each report (same result as sample by sample)
+        self.weighting = comfort.WeightingFilter(WEIGHTING, self.fs)
+        self.comfort = comfort.ComfortAccumulator(self.fs, tau=1.0)
+        self.aw_window = SlidingMeanSquare(max(int(round(self.window * self.fs)), 1), 1)
+        self._a_s_pending = []
 
     def _make_timers(self):
         for t in self._timers:
@@ -159,6 +180,7 @@ class SpectralAnalysisNode(Node):
                 c['resets'] += 1
                 self.stats.reset()
                 self._raw_count = self._raw_pos = 0
+                self._reset_comfort()
             else:
                 c['dropped_backwards'] += 1
                 return
@@ -166,6 +188,7 @@ class SpectralAnalysisNode(Node):
         c['received'] += 1
         self._speed = msg.speed
         self.stats.update(y)
+        self._a_s_pending.append(y[-1])
         self._raw[self._raw_pos] = y
         self._raw_pos = (self._raw_pos + 1) % self._raw.shape[0]
         self._raw_count = min(self._raw_count + 1, self._raw.shape[0])
@@ -201,6 +224,30 @@ class SpectralAnalysisNode(Node):
             msg.band_min_hz = msg.band_max_hz = math.nan
             msg.speed = float(self._speed if self._speed is not None else math.nan)
         self.pub_stats.publish(msg)
+        self._report_comfort(msg.header.stamp)
+
+    def _report_comfort(self, stamp):
+        if self._a_s_pending:
+            aw = self.weighting.process(np.asarray(self._a_s_pending))
+            self._a_s_pending = []
+            self.comfort.update(aw)
+            for x in aw:
+                self.aw_window.update(np.array([x]))
+        if self.comfort.samples == 0:
+            return
+        r = self.comfort.result()
+        m = RideComfort()
+        m.header.stamp = stamp
+        m.weighting = WEIGHTING
+        m.a_w = float(math.sqrt(self.aw_window.mean_square[0]))
+        m.a_w_predicted = float(self._pred[1]['a_w']) if self._pred is not None else math.nan
+        m.running_rms = float(self.comfort.current_running_rms)
+        m.mtvv, m.vdv, m.crest_factor, m.duration = float(r.mtvv), float(r.vdv), float(r.crest_factor), float(r.duration)
+        m.crest_factor_exceeded = bool(r.crest_factor_exceeded)
+        m.mtvv_ratio_exceeded = bool(r.mtvv_ratio_exceeded)
+        m.vdv_ratio_exceeded = bool(r.vdv_ratio_exceeded)
+        m.comfort_reactions = list(comfort.comfort_reaction(m.a_w))
+        self.pub_comfort.publish(m)
 
     def _spectra(self):
         data = self.window_samples()
