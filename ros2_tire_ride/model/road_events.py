@@ -1,0 +1,728 @@
+"""Discrete road events and measured road profiles, superposable on a synthesized road (issue 6).
+
+Everything here is a *road* in the sense of :class:`~ros2_tire_ride.model.road.RoadProfile`:
+an object with ``evaluate(x) -> (Z_r(x) in m, dZ_r/dx in m/m)`` for distances
+``x`` (m, scalar or any array shape).  So each of them can replace a
+``RoadProfile`` wherever ``.evaluate`` is used (the road-profile publisher,
+:func:`~ros2_tire_ride.model.road.sample_at_speed`, ``tire-ride comfort``).  The road
+elevation is the input Z_r of the hybrid model (eqs. 6.1-6.7); the wheel sees
+it as a point input (no contact-patch enveloping filter).
+
+Discrete events (:class:`RoadEvent`)
+------------------------------------
+An event occupies ``[x0, x0 + L]`` (``x0`` = ``position_m``, its leading edge;
+``L`` = ``length_m``) and has a signed ``height_m`` ``h``.  All shapes are
+built from the half-cosine ramp ``R(s) = (1 - cos(pi s)) / 2`` on
+``s in [0, 1]``, whose slope vanishes at both ends, so every event is **C1**
+(continuous elevation and slope; the curvature jumps at the ramp ends):
+
+* ``bump``   -- cosine bump ``z = h (1 - cos(2 pi (x - x0) / L)) / 2``;
+  peak slope ``pi h / L``.  A negative height gives a cosine dip.
+* ``pothole`` -- rounded rectangular dip (``h < 0``): half-cosine ramps of
+  length ``r`` down and up, flat bottom ``h`` of length ``L - 2 r`` between;
+  peak slope ``pi |h| / (2 r)``.  Default ``r = L / 4``; ``r = L / 2`` is the
+  cosine dip (identical to ``bump`` with the same negative height).
+* ``cleat``  -- short rounded trapezoid / rectangular obstacle, same shape as
+  ``pothole`` with any sign (normally ``h > 0``), default ``r = L / 4``.
+* ``step``   -- elevation change ``h`` over the ramp ``L`` (the half-cosine
+  ramp), ``h`` after it; peak slope ``pi h / (2 L)``.  A true step would have
+  an infinite slope; ``L`` is the documented ramp length that keeps it finite.
+
+Events superpose: overlapping events add.  A road of events (a
+:class:`RoadWithEvents`) adds them to a base road (a synthesized
+``RoadProfile``, a :class:`MeasuredProfile`, or none = flat).
+
+Resolution.  The model input is sampled at the integration rate f_s (the
+road publisher: at ``road.sample_rate``) and interpolated by cubic Hermite
+segments, so an event's shortest feature (:attr:`RoadEvent.shortest_feature_m`)
+should span at least ~4 samples: ``>= 4 v / f_s`` (at 19.2 m/s and 2 kHz:
+3.8 cm).  Shorter features are under-resolved (their peak slope is missed).
+:func:`resolution_warnings` lists the offenders.
+
+Compact specification (:func:`parse_events`)
+--------------------------------------------
+``kind@position:height:length[:ramp]``, items separated by commas, SI units::
+
+    bump@50:0.05:0.5,pothole@120:-0.04:0.8,step@200:0.02:0.1,cleat@300:0.01:0.04:0.005
+
+``ramp`` is allowed for ``pothole`` and ``cleat`` only (``0 < ramp <= length/2``).
+An empty string or ``none`` is no event.  Errors raise
+:class:`~ros2_tire_ride.model.parameters.ParameterError` naming the bad item
+and field.
+
+Measured profiles (:class:`MeasuredProfile`, :func:`load_profile_csv`)
+--------------------------------------------------------------------
+CSV format (``docs/road_profile_csv.md``): header ``distance_m,elevation_m``,
+comment lines starting with ``#``, blank lines ignored, one ``distance,elevation``
+pair per line in metres with strictly increasing distance.
+
+Interpolation: a **C2 cubic spline** by default (``interpolation='spline'``;
+clamped to zero end slopes in 'stop' mode, periodic in 'loop' mode), a
+**monotone piecewise cubic Hermite interpolant** (PCHIP, Fritsch-Carlson) on
+request (``interpolation='pchip'``).  Both are C1, which the integrator needs
+(it is driven by the elevation *and* its rate v dZ/dx).  Why the spline by
+default: a measured profile is a sampled, nearly band-limited signal, and the
+spline is 4th-order accurate for it, while PCHIP forces a zero slope at every
+local extremum of the data -- on a rough road about every other sample.
+Measured on an ISO 8608 class B road band-limited to 2.5 cycle/m and sampled
+every 0.1 m (4 samples per shortest wavelength): r.m.s. slope error 1.4 %
+(spline) against 18 % (PCHIP), elevation PSD at 2.4 cycle/m 0.976 against
+0.875 of the true one; a sine with 16 samples per wavelength: peak slope error
+0.05 % against 9.6 %.  Why PCHIP exists: it never overshoots, so hand-made
+profiles with steps or curbs stay clean edges; the spline overshoots an
+isolated step by 10.8 % of its height, the ripple decaying by 2 - sqrt 3 =
+0.27 per interval (wiggles that would excite the ring modes).
+
+Ends (``mode``):
+
+* ``'stop'`` -- before the first sample the first elevation is held, after the
+  last the last elevation, with zero slope.  The interpolant's slope is set to
+  zero at the first and last sample so the held extension joins C1.
+* ``'loop'`` -- periodic with period ``P = x_last - x_first + join_m``.  The
+  join interval (from the last sample to the first sample of the next lap) is
+  an ordinary interval of a periodic interpolant (C1 across the join, the
+  slopes there computed from the wrapped neighbours).  Default ``join_m`` =
+  the mean sample spacing, i.e. the file holds exactly one lap without
+  repeating its first sample.  ``join_m = 0`` means the last sample *is* the
+  first of the next lap: its elevation must equal the first one.  An
+  elevation mismatch across the join becomes a ramp of slope
+  ``(z_first - z_last) / join_m`` (:attr:`MeasuredProfile.join_slope`).
+
+Streaming use (nodes): all evaluators take a scalar distance as cheaply as
+an array; :func:`road_from_values` builds the road for the publisher's
+``road.*`` parameters (adding ``road.events``, ``road.profile_csv``,
+``road.profile_mode``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .parameters import ParameterError
+
+__all__ = [
+    'EVENT_KINDS', 'RoadEvent', 'parse_events', 'format_events', 'RoadWithEvents',
+    'MeasuredProfile', 'parse_profile_csv', 'load_profile_csv', 'PROFILE_CSV_HEADER',
+    'PROFILE_MODES', 'INTERPOLATIONS', 'road_from_values', 'resolution_warnings',
+    'MAX_EVENT_HEIGHT_M', 'MAX_EVENT_LENGTH_M',
+]
+
+EVENT_KINDS = ('bump', 'pothole', 'cleat', 'step')
+PROFILE_CSV_HEADER = ('distance_m', 'elevation_m')
+PROFILE_MODES = ('stop', 'loop')
+INTERPOLATIONS = ('spline', 'pchip')
+#: Sanity limits of the spec parser (the model is linear; these only catch unit slips).
+MAX_EVENT_HEIGHT_M = 1.0
+MAX_EVENT_LENGTH_M = 1000.0
+_PI = math.pi
+
+
+# ---------------------------------------------------------------------------
+# Discrete events
+# ---------------------------------------------------------------------------
+
+def _ramp(s):
+    """Half-cosine ramp R(s) = (1 - cos pi s)/2 and its first two derivatives, s in [0, 1]."""
+    c, sn = np.cos(_PI * s), np.sin(_PI * s)
+    return 0.5 * (1.0 - c), 0.5 * _PI * sn, 0.5 * _PI * _PI * c
+
+
+@dataclass(frozen=True)
+class RoadEvent:
+    """One discrete road event (see the module docstring for the shapes).
+
+    ``kind`` one of :data:`EVENT_KINDS`; ``position_m`` leading edge x0 (m);
+    ``height_m`` signed height h (m); ``length_m`` L (m, for a step the ramp
+    length); ``ramp_m`` the edge ramp r of a pothole / cleat (m, default L/4;
+    ignored otherwise).  Invalid values raise ``ParameterError``.
+    """
+
+    kind: str
+    position_m: float
+    height_m: float
+    length_m: float
+    ramp_m: float | None = None
+    name: str = field(default='event', compare=False)
+
+    def __post_init__(self):
+        n = self.name
+        if self.kind not in EVENT_KINDS:
+            raise ParameterError(n, f'unknown kind {self.kind!r}; allowed: {", ".join(EVENT_KINDS)}')
+        for attr, label in (('position_m', 'position'), ('height_m', 'height'), ('length_m', 'length')):
+            v = getattr(self, attr)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ParameterError(n, f'{label} {v!r} is not a finite number (m)')
+            object.__setattr__(self, attr, float(v))
+        h, L = self.height_m, self.length_m
+        if h == 0.0 or abs(h) > MAX_EVENT_HEIGHT_M:
+            raise ParameterError(n, f'height {h:g} m is not allowed; allowed: 0 < |height| <= '
+                                 f'{MAX_EVENT_HEIGHT_M:g} m (signed)')
+        if not (0.0 < L <= MAX_EVENT_LENGTH_M):
+            raise ParameterError(n, f'length {L:g} m is not allowed; allowed: (0, {MAX_EVENT_LENGTH_M:g}] m')
+        if self.kind == 'pothole' and h > 0:
+            raise ParameterError(n, f'a pothole is a dip: height {h:g} m must be negative '
+                                 '(use cleat for a raised plateau)')
+        if self.kind in ('pothole', 'cleat'):
+            r = 0.25 * L if self.ramp_m is None else self.ramp_m
+            if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) \
+                    or not (0.0 < r <= 0.5 * L):
+                raise ParameterError(n, f'ramp {r!r} m is not allowed; allowed: (0, length/2 = '
+                                     f'{0.5 * L:g}] m')
+            object.__setattr__(self, 'ramp_m', float(r))
+        elif self.ramp_m is not None:
+            raise ParameterError(n, f'a {self.kind} takes no ramp field (its shape is fixed by its length)')
+
+    # ---- geometry
+    @property
+    def end_m(self) -> float:
+        """Trailing edge x0 + L, m."""
+        return self.position_m + self.length_m
+
+    @property
+    def rise_m(self) -> float:
+        """Elevation change left behind the event (h for a step, 0 otherwise), m."""
+        return self.height_m if self.kind == 'step' else 0.0
+
+    def _ramps(self):
+        """(up ramp length, down ramp length or 0) of the generic shape."""
+        if self.kind == 'step':
+            return self.length_m, 0.0
+        if self.kind == 'bump':
+            return 0.5 * self.length_m, 0.5 * self.length_m
+        return self.ramp_m, self.ramp_m
+
+    @property
+    def max_slope(self) -> float:
+        """Peak |dZ/dx| (m/m): pi |h| / (2 r) for the steepest ramp r (pi |h| / L for a bump)."""
+        return _PI * abs(self.height_m) / (2.0 * self._ramps()[0])
+
+    @property
+    def shortest_feature_m(self) -> float:
+        """Shortest ramp or flat part, m (what the sampling must resolve)."""
+        up, down = self._ramps()
+        flat = self.length_m - up - down
+        parts = [up] + ([down] if down > 0 else []) + ([flat] if flat > 1e-12 * self.length_m else [])
+        return min(parts)
+
+    # ---- evaluation
+    def _local(self, s: np.ndarray, order: int):
+        """Derivative ``order`` (0, 1, 2) of the shape at local s = x - x0 with 0 < s < L."""
+        h, L = self.height_m, self.length_m
+        up, down = self._ramps()
+        out = np.full(s.shape, h if order == 0 else 0.0)
+        m = s < up
+        if m.any():
+            r = _ramp(s[m] / up)[order]
+            out[m] = h * r / up ** order
+        if down > 0:
+            m = s > L - down
+            if m.any():
+                r = _ramp((L - s[m]) / down)[order]
+                out[m] = h * r * (-1.0 / down) ** order
+        return out
+
+    def derivative(self, x_m, order: int = 0):
+        """d^order Z / dx^order (order 0: m, 1: m/m, 2: 1/m) at distances ``x_m`` (any shape)."""
+        x = np.asarray(x_m, dtype=float)
+        s = x - self.position_m
+        out = np.zeros(x.shape)
+        if order == 0:
+            out[s >= self.length_m] = self.rise_m
+        inside = (s > 0.0) & (s < self.length_m)
+        if inside.any():
+            out[inside] = self._local(s[inside], order)
+        return out if out.ndim else float(out)
+
+    def elevation(self, x_m):
+        """Event elevation (m) at distances x (m)."""
+        return self.derivative(x_m, 0)
+
+    def slope(self, x_m):
+        """Event slope dZ/dx (m/m) at distances x (m); continuous (C1 shapes)."""
+        return self.derivative(x_m, 1)
+
+    def curvature(self, x_m):
+        """d^2Z/dx^2 (1/m) at distances x (m); piecewise continuous (jumps at ramp ends)."""
+        return self.derivative(x_m, 2)
+
+    def evaluate(self, x_m):
+        """(elevation m, slope m/m) at distances x (m), like ``RoadProfile.evaluate``."""
+        return self.elevation(x_m), self.slope(x_m)
+
+    def spec(self) -> str:
+        """The compact spec item that parses back to this event."""
+        s = f'{self.kind}@{self.position_m!r}:{self.height_m!r}:{self.length_m!r}'
+        if self.kind in ('pothole', 'cleat') and self.ramp_m != 0.25 * self.length_m:
+            s += f':{self.ramp_m!r}'
+        return s
+
+    def describe(self) -> dict:
+        """JSON-ready summary."""
+        d = {'kind': self.kind, 'position_m': self.position_m, 'height_m': self.height_m,
+             'length_m': self.length_m, 'end_m': self.end_m, 'max_slope': self.max_slope,
+             'shortest_feature_m': self.shortest_feature_m}
+        if self.kind in ('pothole', 'cleat'):
+            d['ramp_m'] = self.ramp_m
+        return d
+
+
+def parse_events(spec: str | None, name: str = 'road.events') -> list[RoadEvent]:
+    """Parse ``kind@position:height:length[:ramp],...`` (SI units) into :class:`RoadEvent` s.
+
+    ``None``, ``''`` and ``'none'`` give ``[]``.  Raises ``ParameterError``
+    (named ``name``) that quotes the bad item, e.g. ``road.events: item 2
+    'pothol@120:-0.04:0.8': unknown kind 'pothol'; allowed: ...``.
+    """
+    if spec is None:
+        return []
+    if not isinstance(spec, str):
+        raise ParameterError(name, f'{spec!r} is not a string of kind@position:height:length items')
+    text = spec.strip()
+    if text == '' or text.lower() == 'none':
+        return []
+    events = []
+    for i, raw in enumerate(text.split(','), start=1):
+        item = raw.strip()
+        where = f'{name}: item {i} {item!r}'
+        if not item:
+            raise ParameterError(name, f'item {i} is empty (stray comma in {spec!r})')
+        if item.count('@') != 1:
+            raise ParameterError(name, f'item {i} {item!r}: expected kind@position:height:length[:ramp]')
+        kind, rest = (p.strip() for p in item.split('@'))
+        kind = kind.lower()
+        if kind not in EVENT_KINDS:
+            raise ParameterError(name, f'item {i} {item!r}: unknown kind {kind!r}; allowed: '
+                                 f'{", ".join(EVENT_KINDS)}')
+        fields = [f.strip() for f in rest.split(':')]
+        labels = ['position', 'height', 'length', 'ramp']
+        n_max = 4 if kind in ('pothole', 'cleat') else 3
+        if not (3 <= len(fields) <= n_max):
+            want = 'position:height:length[:ramp]' if n_max == 4 else 'position:height:length'
+            raise ParameterError(name, f'item {i} {item!r}: a {kind} needs {want} '
+                                 f'({len(fields)} field(s) given)')
+        values = []
+        for lab, f in zip(labels, fields):
+            try:
+                v = float(f)
+            except ValueError:
+                raise ParameterError(name, f'item {i} {item!r}: {lab} {f!r} is not a number (m)') from None
+            if not math.isfinite(v):
+                raise ParameterError(name, f'item {i} {item!r}: {lab} {f!r} is not finite')
+            values.append(v)
+        try:
+            events.append(RoadEvent(kind, values[0], values[1], values[2],
+                                    values[3] if len(values) == 4 else None, name=where))
+        except ParameterError as exc:
+            raise ParameterError(name, str(exc)[len(name) + 2:]) from None
+    return events
+
+
+def format_events(events: Sequence[RoadEvent]) -> str:
+    """Inverse of :func:`parse_events` (round trip exact)."""
+    return ','.join(e.spec() for e in events)
+
+
+def resolution_warnings(events: Sequence[RoadEvent], speed_m_s: float, sample_rate_hz: float,
+                        min_samples: float = 4.0) -> list[str]:
+    """Messages for events whose shortest feature spans fewer than ``min_samples`` samples
+    at ``speed_m_s`` and ``sample_rate_hz`` (see the module docstring, "Resolution")."""
+    out = []
+    if not (speed_m_s > 0 and sample_rate_hz > 0):
+        return out
+    step = speed_m_s / sample_rate_hz
+    for e in events:
+        n = e.shortest_feature_m / step
+        if n < min_samples:
+            out.append(f'{e.spec()}: shortest feature {e.shortest_feature_m:g} m spans {n:.2g} samples '
+                       f'at {speed_m_s:g} m/s and {sample_rate_hz:g} Hz (< {min_samples:g}); '
+                       'lengthen it or raise the sample rate')
+    return out
+
+
+class RoadWithEvents:
+    """Base road + discrete events, with the ``RoadProfile`` interface.
+
+    ``base``: a ``RoadProfile`` (from ``synthesize_road``), a
+    :class:`MeasuredProfile`, any object with ``evaluate(x) -> (z, dz/dx)``,
+    or ``None`` (flat road).  ``events``: :class:`RoadEvent` s (or a spec
+    string for :func:`parse_events`).  ``period_m``: if given, the events
+    repeat with this period (x is wrapped to [0, period) for them); they must
+    then lie inside [0, period) and their steps must cancel (sum of step
+    heights 0), else the road would not be periodic.
+    """
+
+    def __init__(self, base=None, events: Sequence[RoadEvent] | str = (), period_m: float | None = None):
+        if isinstance(events, str):
+            events = parse_events(events)
+        self.base = base
+        self.events = tuple(sorted(events, key=lambda e: e.position_m))
+        self.period_m = None if period_m is None else float(period_m)
+        if self.period_m is not None:
+            P = self.period_m
+            if not (math.isfinite(P) and P > 0):
+                raise ParameterError('period_m', f'{period_m!r} must be finite and > 0 m')
+            for e in self.events:
+                if e.position_m < 0 or e.end_m > P:
+                    raise ParameterError('period_m', f'event {e.spec()} does not lie inside [0, {P:g}] m')
+            rise = sum(e.rise_m for e in self.events)
+            if abs(rise) > 1e-12:
+                raise ParameterError('period_m', f'the steps add up to {rise:g} m per period; '
+                                     'repeating events need steps that cancel')
+        self._starts = np.array([e.position_m for e in self.events])
+
+    @property
+    def seed(self):
+        """Seed of the base road (None for a flat or measured base)."""
+        return getattr(self.base, 'seed', None)
+
+    def _event_x(self, x):
+        return x if self.period_m is None else np.mod(x, self.period_m)
+
+    def events_derivative(self, x_m, order: int = 0):
+        """Sum of the events' d^order Z/dx^order at x (no base)."""
+        x = np.asarray(x_m, dtype=float)
+        xe = self._event_x(x)
+        out = np.zeros(x.shape)
+        if not self.events:
+            return out if out.ndim else float(out)
+        if x.ndim == 0:
+            # scalar fast path (the publisher calls once per sample): only events around x cost numpy
+            xv = float(xe)
+            acc = 0.0
+            for e in self.events:
+                if xv <= e.position_m:
+                    break          # sorted by leading edge
+                if xv >= e.end_m:
+                    if order == 0:
+                        acc += e.rise_m
+                else:
+                    acc += float(e._local(np.array([xv - e.position_m]), order)[0])
+            return acc
+        for e in self.events:
+            out += e.derivative(xe, order)
+        return out
+
+    def elevation(self, x_m):
+        """Z_r(x) = base + events (m) at distances x (m)."""
+        ev = self.events_derivative(x_m, 0)
+        if self.base is None:
+            return ev
+        return self.base.evaluate(x_m)[0] + ev
+
+    def slope(self, x_m):
+        """dZ_r/dx (m/m) at distances x (m)."""
+        ev = self.events_derivative(x_m, 1)
+        if self.base is None:
+            return ev
+        return self.base.evaluate(x_m)[1] + ev
+
+    def evaluate(self, x_m):
+        """(Z_r(x) in m, dZ_r/dx in m/m) at distances x (m): base plus events."""
+        z = self.events_derivative(x_m, 0)
+        dz = self.events_derivative(x_m, 1)
+        if self.base is not None:
+            bz, bdz = self.base.evaluate(x_m)
+            z, dz = bz + z, bdz + dz
+        return z, dz
+
+    __call__ = elevation
+
+    def describe(self) -> dict:
+        base = self.base
+        if base is None:
+            b = {'kind': 'flat'}
+        elif hasattr(base, 'describe'):
+            b = base.describe()
+        else:
+            b = {'kind': 'synthesized', 'psd': getattr(getattr(base, 'psd', None), 'name', None),
+                 'seed': getattr(base, 'seed', None), 'length_m': getattr(base, 'length_m', None)}
+        return {'base': b, 'events': [e.describe() for e in self.events], 'period_m': self.period_m}
+
+
+# ---------------------------------------------------------------------------
+# Measured profiles
+# ---------------------------------------------------------------------------
+
+def _pchip_slopes(x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Fritsch-Carlson (PCHIP) knot slopes, as scipy.interpolate.PchipInterpolator."""
+    from scipy.interpolate import PchipInterpolator
+    return PchipInterpolator(x, z).derivative()(x)
+
+
+def _hermite(xk, zk, dk, x, order):
+    """Cubic Hermite interpolant of (xk, zk, dk) at x (inside [xk[0], xk[-1]]), derivative ``order``."""
+    i = np.clip(np.searchsorted(xk, x, side='right') - 1, 0, xk.size - 2)
+    h = xk[i + 1] - xk[i]
+    t = (x - xk[i]) / h
+    z0, z1, d0, d1 = zk[i], zk[i + 1], dk[i] * h, dk[i + 1] * h
+    if order == 0:
+        t2 = t * t
+        omt = 1.0 - t
+        return ((1 + 2 * t) * omt * omt * z0 + t * omt * omt * d0 + t2 * (3 - 2 * t) * z1
+                + t2 * (t - 1) * d1)
+    if order == 1:
+        return ((6 * t * t - 6 * t) * z0 + (3 * t * t - 4 * t + 1) * d0 + (6 * t - 6 * t * t) * z1
+                + (3 * t * t - 2 * t) * d1) / h
+    return ((12 * t - 6) * z0 + (6 * t - 4) * d0 + (6 - 12 * t) * z1 + (6 * t - 2) * d1) / (h * h)
+
+
+@dataclass(frozen=True, eq=False)
+class MeasuredProfile:
+    """A measured road profile with the ``RoadProfile`` interface (see module docstring).
+
+    Built by :func:`load_profile_csv` / :func:`parse_profile_csv` or directly
+    from arrays: ``distance_m`` (strictly increasing), ``elevation_m``,
+    ``mode`` ('stop' or 'loop'), ``interpolation`` ('spline', default, or 'pchip'),
+    ``join_m`` (loop only; None = mean spacing), ``source`` (for messages).
+    """
+
+    distance_m: np.ndarray
+    elevation_m: np.ndarray
+    mode: str = 'stop'
+    interpolation: str = 'spline'
+    join_m: float | None = None
+    source: str = '<array>'
+    _knots: tuple = field(init=False, repr=False)
+
+    def __post_init__(self):
+        src = self.source
+        x = np.array(self.distance_m, dtype=float).ravel()
+        z = np.array(self.elevation_m, dtype=float).ravel()
+        if self.mode not in PROFILE_MODES:
+            raise ParameterError('profile_mode', f'{self.mode!r} is not allowed; allowed: one of '
+                                 + ', '.join(PROFILE_MODES))
+        if self.interpolation not in INTERPOLATIONS:
+            raise ParameterError('interpolation', f'{self.interpolation!r} is not allowed; allowed: one of '
+                                 + ', '.join(INTERPOLATIONS))
+        if x.size != z.size:
+            raise ParameterError(src, f'{x.size} distances but {z.size} elevations')
+        need = 3 if self.mode == 'loop' else 2
+        if x.size < need:
+            raise ParameterError(src, f'{x.size} data row(s); mode {self.mode!r} needs at least {need}')
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
+            raise ParameterError(src, 'distances and elevations must be finite')
+        if np.any(np.diff(x) <= 0):
+            k = int(np.argmax(np.diff(x) <= 0)) + 1
+            raise ParameterError(src, f'distance {x[k]:g} m (row {k + 1}) is not greater than the previous '
+                                 f'{x[k - 1]:g} m; distances must increase strictly')
+        x.setflags(write=False)
+        z.setflags(write=False)
+        object.__setattr__(self, 'distance_m', x)
+        object.__setattr__(self, 'elevation_m', z)
+        if self.mode == 'loop':
+            join = (x[-1] - x[0]) / (x.size - 1) if self.join_m is None else float(self.join_m)
+            if not (math.isfinite(join) and join >= 0):
+                raise ParameterError('join_m', f'{self.join_m!r} must be a finite length >= 0 m')
+            object.__setattr__(self, 'join_m', join)
+            if join == 0.0:
+                tol = 1e-9 + 1e-9 * float(np.max(np.abs(z)))
+                if abs(z[-1] - z[0]) > tol:
+                    raise ParameterError(src, f'join_m = 0 needs the last elevation ({z[-1]:g} m) to repeat '
+                                         f'the first ({z[0]:g} m); give join_m > 0 instead')
+                x, z = x[:-1], z[:-1]
+                period = float(self.distance_m[-1] - x[0])
+            else:
+                period = float(x[-1] - x[0] + join)
+            xk = np.append(x, x[0] + period)
+            zk = np.append(z, z[0])
+            if self.interpolation == 'pchip':
+                pad = min(3, x.size)
+                xp = np.concatenate([x[-pad:] - period, xk, x[1:1 + pad] + period])
+                zp = np.concatenate([z[-pad:], zk, z[1:1 + pad]])
+                dk = _pchip_slopes(xp, zp)[pad:pad + xk.size]
+                dk[-1] = dk[0]
+            else:
+                from scipy.interpolate import CubicSpline
+                dk = CubicSpline(xk, zk, bc_type='periodic')(xk, 1)
+            object.__setattr__(self, '_knots', (xk, zk, dk, period))
+        else:
+            if self.join_m is not None:
+                raise ParameterError('join_m', "applies to mode 'loop' only")
+            if self.interpolation == 'pchip':
+                dk = _pchip_slopes(x, z)
+            else:
+                from scipy.interpolate import CubicSpline
+                dk = CubicSpline(x, z, bc_type='clamped')(x, 1)
+            dk = np.array(dk, dtype=float)
+            dk[0] = dk[-1] = 0.0
+            object.__setattr__(self, '_knots', (x, z, dk, None))
+
+    # ---- geometry
+    @property
+    def start_m(self) -> float:
+        return float(self.distance_m[0])
+
+    @property
+    def end_m(self) -> float:
+        return float(self.distance_m[-1])
+
+    @property
+    def period_m(self) -> float | None:
+        """Loop period P (m), None in 'stop' mode."""
+        return self._knots[3]
+
+    @property
+    def join_slope(self) -> float | None:
+        """(z_first - z_last) / join_m, the mean slope across the loop join (None unless looping)."""
+        if self.mode != 'loop' or self.join_m == 0:
+            return None if self.mode != 'loop' else 0.0
+        return float((self.elevation_m[0] - self.elevation_m[-1]) / self.join_m)
+
+    def derivative(self, x_m, order: int = 0):
+        """d^order Z/dx^order of the interpolated profile at distances x (m)."""
+        x = np.asarray(x_m, dtype=float)
+        xk, zk, dk, period = self._knots
+        if period is not None:
+            xw = xk[0] + np.mod(x - xk[0], period)
+            out = _hermite(xk, zk, dk, xw, order)
+        else:
+            xc = np.clip(x, xk[0], xk[-1])
+            out = _hermite(xk, zk, dk, xc, order)
+            if order == 0:
+                out = np.where(x <= xk[0], zk[0], np.where(x >= xk[-1], zk[-1], out))
+            else:
+                out = np.where((x <= xk[0]) | (x >= xk[-1]), 0.0, out)
+        out = np.asarray(out, dtype=float)
+        return out if out.ndim else float(out)
+
+    def elevation(self, x_m):
+        """Z_r(x) (m) at distances x (m)."""
+        return self.derivative(x_m, 0)
+
+    def slope(self, x_m):
+        """dZ_r/dx (m/m) at distances x (m)."""
+        return self.derivative(x_m, 1)
+
+    def curvature(self, x_m):
+        """d^2Z_r/dx^2 (1/m) at distances x (m) (piecewise linear, jumps at the samples)."""
+        return self.derivative(x_m, 2)
+
+    def evaluate(self, x_m):
+        """(Z_r(x) in m, dZ_r/dx in m/m) at distances x (m), like ``RoadProfile.evaluate``."""
+        return self.derivative(x_m, 0), self.derivative(x_m, 1)
+
+    __call__ = elevation
+
+    def describe(self) -> dict:
+        d = np.diff(self.distance_m)
+        out = {'kind': 'measured', 'source': self.source, 'mode': self.mode,
+               'interpolation': self.interpolation, 'rows': int(self.distance_m.size),
+               'start_m': self.start_m, 'end_m': self.end_m,
+               'min_spacing_m': float(d.min()), 'max_spacing_m': float(d.max())}
+        if self.mode == 'loop':
+            out.update(period_m=self.period_m, join_m=self.join_m, join_slope=self.join_slope)
+        return out
+
+
+def parse_profile_csv(text: str, source: str = '<text>', **kwargs) -> MeasuredProfile:
+    """Parse the CSV text of ``docs/road_profile_csv.md`` into a :class:`MeasuredProfile`.
+
+    ``kwargs`` go to :class:`MeasuredProfile` (mode, interpolation, join_m).
+    Errors raise ``ParameterError`` named ``source:line``.
+    """
+    header_seen = False
+    xs, zs, lines = [], [], []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if lineno == 1:
+            line = line.lstrip('\ufeff')
+        if not line or line.startswith('#'):
+            continue
+        where = f'{source}:{lineno}'
+        cells = [c.strip() for c in line.split(',')]
+        if not header_seen:
+            if tuple(c.lower() for c in cells) != PROFILE_CSV_HEADER:
+                raise ParameterError(where, f'expected the header line {",".join(PROFILE_CSV_HEADER)!r}, '
+                                     f'got {line!r}')
+            header_seen = True
+            continue
+        if len(cells) != 2:
+            raise ParameterError(where, f'expected 2 comma-separated values distance_m,elevation_m, '
+                                 f'got {len(cells)} in {line!r}')
+        vals = []
+        for label, c in zip(PROFILE_CSV_HEADER, cells):
+            try:
+                v = float(c)
+            except ValueError:
+                raise ParameterError(where, f'{label} {c!r} is not a number') from None
+            if not math.isfinite(v):
+                raise ParameterError(where, f'{label} {c!r} is not finite')
+            vals.append(v)
+        if xs and vals[0] <= xs[-1]:
+            raise ParameterError(where, f'distance {vals[0]:g} m is not greater than {xs[-1]:g} m on line '
+                                 f'{lines[-1]}; distances must increase strictly')
+        xs.append(vals[0])
+        zs.append(vals[1])
+        lines.append(lineno)
+    if not header_seen:
+        raise ParameterError(source, f'no header line {",".join(PROFILE_CSV_HEADER)!r} (empty file?)')
+    mode = kwargs.get('mode', 'stop')
+    need = 3 if mode == 'loop' else 2
+    if len(xs) < need:
+        raise ParameterError(source, f'{len(xs)} data row(s); mode {mode!r} needs at least {need}')
+    return MeasuredProfile(np.array(xs), np.array(zs), source=source, **kwargs)
+
+
+def load_profile_csv(path: str | Path, mode: str = 'stop', interpolation: str = 'spline',
+                     join_m: float | None = None) -> MeasuredProfile:
+    """Read a road profile CSV file (``docs/road_profile_csv.md``); see :class:`MeasuredProfile`.
+
+    Raises ``ParameterError`` naming the file (and line) for unreadable or bad files.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise ParameterError(str(p), f'cannot read road profile: {exc.strerror or exc}') from None
+    except UnicodeDecodeError:
+        raise ParameterError(str(p), 'not a UTF-8 text file') from None
+    return parse_profile_csv(text, str(p), mode=mode, interpolation=interpolation, join_m=join_m)
+
+
+# ---------------------------------------------------------------------------
+# The road of the publisher's parameters
+# ---------------------------------------------------------------------------
+
+def road_from_values(values: Mapping, *, synthesize: bool = True):
+    """The road for the flat ``road.*`` parameter values (what road_profile_publisher samples).
+
+    Keys used: ``road.model`` ('thesis', 'A'..'H', or 'none' = flat),
+    ``road.length``, ``road.seed``, ``road.n_min``, ``road.n_max`` (the
+    synthesized road exactly as ``nodes.road_profile.build_road``:
+    ``synthesize_road(road_psd_from_model(model), length, 0.2 / n_max, seed,
+    n_min, n_max)``), and optionally ``road.events`` (spec string, '' none),
+    ``road.profile_csv`` (path, '' none: a measured profile *replaces* the
+    synthesized road), ``road.profile_mode`` ('stop' | 'loop'),
+    ``road.profile_interpolation`` ('spline' | 'pchip').
+
+    Returns the plain ``RoadProfile`` when there is neither an event nor a
+    profile (bit-identical to ``build_road``), otherwise a
+    :class:`RoadWithEvents`.  ``synthesize=False`` skips the synthesis (flat base).
+    """
+    from .road import road_psd_from_model, synthesize_road
+    events = parse_events(values.get('road.events', '') or '', name='road.events')
+    csv = values.get('road.profile_csv', '') or ''
+    mode = values.get('road.profile_mode', 'stop') or 'stop'
+    if mode not in PROFILE_MODES:
+        raise ParameterError('road.profile_mode', f'{mode!r} is not allowed; allowed: one of '
+                             + ', '.join(PROFILE_MODES))
+    interp = values.get('road.profile_interpolation', 'spline') or 'spline'
+    if interp not in INTERPOLATIONS:
+        raise ParameterError('road.profile_interpolation', f'{interp!r} is not allowed; allowed: one of '
+                             + ', '.join(INTERPOLATIONS))
+    model = values.get('road.model', 'thesis')
+    if csv:
+        base = load_profile_csv(csv, mode=mode, interpolation=interp)
+    elif model == 'none' or not synthesize:
+        base = None
+    else:
+        n_max = float(values['road.n_max'])
+        base = synthesize_road(road_psd_from_model(model), float(values['road.length']), 0.2 / n_max,
+                               int(values['road.seed']), float(values['road.n_min']), n_max)
+    if not events and base is not None and not csv:
+        return base
+    return RoadWithEvents(base, events)
