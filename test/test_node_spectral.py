@@ -82,6 +82,7 @@ def test_mean_squares_of_sines_and_spectrum_peaks(node):
         assert np.sum(p) * (f[1] - f[0]) == pytest.approx(AMPL[field] ** 2 / 2, rel=0.02)
         assert sp.sample_rate == FS and sp.averages >= 3
     # ISO 2631-1: a_w of a sine is |Wk(f)| times its RMS (digital filter within 0.6 % at 200 Hz)
+    assert probe.spin_until(lambda: probe.comfort and math.isfinite(probe.comfort[-1].a_w_predicted), 10.0)
     c = probe.comfort[-1]
     expected = weighting_magnitude('Wk', [FREQ['a_s']])[0] * AMPL['a_s'] / math.sqrt(2)
     assert c.weighting == 'Wk' and c.a_w == pytest.approx(expected, rel=0.01)
