@@ -94,6 +94,7 @@ class RideIntegrator:
         self._z = None            # modal state at the current knot
         self._u = (0.0, 0.0)      # road (elevation, rate) at the current knot
         self._origin_ns = None    # first stamp seen by push_ns
+        self._nominal_dt = None   # smallest sample spacing seen (the road's period), s
 
     def _install(self, model: HybridModel):
         self.model = model
@@ -172,10 +173,9 @@ class RideIntegrator:
             c.resets += 1
             self._restart(s)
             return self._emit_if_due([])
-        nominal = getattr(self, '_nominal_dt', None)
-        if nominal is not None and dt > 1.5 * nominal:
+        if self._nominal_dt is not None and dt > 1.5 * self._nominal_dt:
             c.gaps += 1
-        self._nominal_dt = dt if nominal is None else min(nominal, dt) if dt > 0.5 * nominal else dt
+        self._nominal_dt = dt if self._nominal_dt is None else min(self._nominal_dt, dt)
         # grid knots strictly after the current one, up to the new sample's stamp
         t_cur = self._t0 + self._k * self.h
         n_new = int(math.floor((s.t - t_cur) / self.h + 1e-9))

@@ -181,9 +181,8 @@ class HybridModelNode(Node):
         st.values.append(KeyValue(key='model_speed', value=f'{self.integrator.model_speed:.6g}'))
         arr.status = [st]
         self.pub_diag.publish(arr)
-        if counts != self._last_counts and bad + counts['resets'] > 0 and \
-                {k: counts[k] for k in ('dropped_nonfinite', 'dropped_backwards', 'resets', 'gaps')} != \
-                {k: self._last_counts.get(k) for k in ('dropped_nonfinite', 'dropped_backwards', 'resets', 'gaps')}:
+        watched = ('dropped_nonfinite', 'dropped_backwards', 'resets', 'gaps')
+        if any(counts[k] != self._last_counts.get(k, 0) for k in watched):
             self.get_logger().warning(
                 f"road input: dropped {counts['dropped_nonfinite']} non-finite, "
                 f"{counts['dropped_backwards']} backwards; {counts['gaps']} gaps bridged; "
