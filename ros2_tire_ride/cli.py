@@ -151,11 +151,11 @@ def response_mean_squares(p, model: str, convention: str, road, harmonics: int,
                                    keys=['T_z', 'Z_u', 'Z_s', 'a_s', 'F_t'], **kw)
         return {k: ms[k] for k in ('T_z', 'Z_u', 'Z_s', 'a_s', 'F_t')}
     from .model.hybrid import HybridModel
-    # mode summation over the oscillatory modes (as in sec. 6.2); no truncation
+    # mode summation over all modes (sec. 6.2), no truncation: the full model's FRF
     m = HybridModel(p, harmonics, max_frequency=np.inf).modal
     if convention == 'physical':
         kw['poles'] = m.lam[m.lam.imag > 0]
-    ms = response.mean_squares(m.frf, v, road=road, convention=convention,
+    ms = response.mean_squares(lambda w: m.frf(w, include_unstable=True), v, road=road, convention=convention,
                                keys=['T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s', 'hub'], **kw)
     return {k: ms[k] for k in ('T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s', 'hub')}
 

@@ -46,6 +46,13 @@ def test_rotation_drops_one_divergent_mode_that_barely_touches_vertical_outputs(
         assert err.max() < 1e-4, k
 
 
+def test_untruncated_modal_frf_with_divergent_mode_equals_full_when_rotating():
+    m = model(60.0, cut=np.inf)
+    full, mod = m.frf(W), m.modal.frf(W, include_unstable=True)
+    for k in full:
+        np.testing.assert_allclose(mod[k], full[k], rtol=1e-6, atol=1e-9 * np.abs(full[k]).max(), err_msg=k)
+
+
 def test_truncation_error_small_in_band():
     m = model(60.0, cut=6000.0)
     err = m.modal.truncation_error(W[W <= 1000])

@@ -138,6 +138,7 @@ class ModalModel:
     D1: np.ndarray
     max_frequency: float
     dropped: dict = field(default_factory=dict)
+    unstable: tuple = ()   # (lam, weight, c, beta) of the dropped divergent modes
 
     @property
     def names(self):
@@ -147,8 +148,12 @@ class ModalModel:
     def n_modes(self) -> int:
         return self.lam.size
 
-    def frf(self, omega: np.ndarray) -> dict[str, np.ndarray]:
-        """FRF of the truncated modal model (what the time-domain integration realises)."""
+    def frf(self, omega: np.ndarray, include_unstable: bool = False) -> dict[str, np.ndarray]:
+        """FRF of the truncated modal model (what the time-domain integration realises).
+
+        ``include_unstable=True`` adds back the dropped divergent modes (the full
+        model's FRF on the j-omega axis, as a frequency-domain analysis sees it).
+        """
         omega = np.atleast_1d(np.asarray(omega, float))
         jw = 1j * omega[:, None]
         # a pair (lam, conj lam) contributes c b/(jw - lam) + conj(c b)/(jw - conj lam)
@@ -158,6 +163,9 @@ class ModalModel:
         g2 = np.where(pair[None, None, :], np.conj(num)[None] / (jw[:, None, :] - np.conj(self.lam)[None, None, :]), 0)
         gr = np.where(pair[None, None, :], g + g2, g)
         H = gr.sum(axis=2) + self.D0[None] + jw * self.D1[None] - (omega ** 2)[:, None] * self.ss.D2[None]
+        if include_unstable:
+            for lam, wt, c, b in self.unstable:      # real modes: c b / (jw - lam), DC share removed
+                H = H + wt * np.real(c * b)[None] * (1.0 / (jw - lam) + 1.0 / lam)
         return {name: H[:, j] for j, name in enumerate(self.names)}
 
     def truncation_error(self, omega: np.ndarray) -> dict[str, np.ndarray]:
@@ -186,7 +194,7 @@ def modal_model(ss: StateSpace, max_frequency: float = np.inf, rigid_tol: float 
     """Diagonalize ``ss`` and truncate above ``max_frequency`` (rad/s); see module doc."""
     lam, Wl, Vr = scipy.linalg.eig(ss.A, left=True, right=True)
     scale = max(np.abs(lam).max(), 1.0)
-    keep, dropped = [], {'truncated': [], 'rigid': [], 'unstable': []}
+    keep, dropped, unstable = [], {'truncated': [], 'rigid': [], 'unstable': []}, []
     D0 = ss.D0.astype(float).copy()
     D1 = ss.D1.astype(float).copy()
     for i, li in enumerate(lam):
@@ -205,6 +213,7 @@ def modal_model(ss: StateSpace, max_frequency: float = np.inf, rigid_tol: float 
             # left out of the dynamics; its DC share kept so the model stays exact at w = 0
             dropped['unstable'].append((li, residue))
             D0 += wt * np.real(-c * b / li)
+            unstable.append((li.real, wt, c, b))
         elif abs(li) > max_frequency:
             # c b / (jw - lam) = -c b / lam - jw c b / lam^2 + O((w / |lam|)^2)
             dropped['truncated'].append((li, residue))
@@ -218,7 +227,7 @@ def modal_model(ss: StateSpace, max_frequency: float = np.inf, rigid_tol: float 
         ss=ss, lam=lam_k, weight=np.array([t[1] for t in keep]),
         V=np.array([t[2] for t in keep]).T, W=np.array([t[3] for t in keep]).T,
         beta=np.array([t[4] for t in keep]), Cm=np.array([t[5] for t in keep]).T,
-        D0=D0, D1=D1, max_frequency=float(max_frequency), dropped=dropped)
+        D0=D0, D1=D1, max_frequency=float(max_frequency), dropped=dropped, unstable=tuple(unstable))
 
 
 def _J(mu: np.ndarray) -> np.ndarray:
