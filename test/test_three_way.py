@@ -1,0 +1,226 @@
+"""Exact (ch. 5) vs Galerkin (sec. 4.2) vs finite elements (sec. 4.3): frequencies and mode shapes.
+
+Three independent discretizations of the same hybrid quarter car: the cut-ring
+boundary-value problem solved with exponentials (model/exact.py), the Fourier
+Galerkin model (model/galerkin.py) and curved-beam finite elements from the
+energies (model/fem.py).  Tolerances come from their known convergence:
+Galerkin n = 40 is within 4.5e-4 of the exact frequencies (algebraic
+convergence, ~n^-2, because of the point contact), FEM N = 144 within 7.2e-4
+at rest and 1.2e-3 at omega_bar = 100 (O(h^2), model/fem.py docstring).
+Expensive results are computed once per module.
+"""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ros2_tire_ride import cli, plots
+from ros2_tire_ride.model import exact, fem
+from ros2_tire_ride.model.parameters import HybridParameters, TireParameters, VehicleParameters
+
+K, M_S = 18000.0, 200.0
+
+
+def params(omega_bar):
+    return HybridParameters(TireParameters(eta=0.0), VehicleParameters(m_s=M_S, m_w=30.0, k=K, c=0.0),
+                            omega_bar)
+
+
+_CACHE = {}
+
+
+def cached(key, fn):
+    if key not in _CACHE:
+        _CACHE[key] = fn()
+    return _CACHE[key]
+
+
+def comparison(omega_bar):
+    return cached(('cmp', omega_bar), lambda: plots.compare_frequencies(params(omega_bar), 11, 40, 144))
+
+
+def fem_w(omega_bar, n):
+    return cached(('fem', omega_bar, n), lambda: fem.natural_frequencies(params(omega_bar), n, n_modes=11))
+
+
+def exact_w(omega_bar, axial_jump='printed'):
+    if omega_bar == 0.0 or axial_jump == 'printed':
+        return np.array([m['exact'] for m in comparison(omega_bar)['modes']])
+    return cached(('exact', omega_bar, axial_jump),
+                  lambda: exact.natural_frequencies(params(omega_bar), axial_jump=axial_jump)[:11])
+
+
+# ------------------------------------------------------------------ frequencies
+
+@pytest.mark.parametrize('omega_bar', [0.0, 100.0])
+def test_three_methods_agree(omega_bar):
+    c = comparison(omega_bar)
+    assert c['omega_bar'] == omega_bar and len(c['modes']) == 11
+    eg = np.array([m['rel_error_galerkin'] for m in c['modes']])
+    ef = np.array([m['rel_error_fem'] for m in c['modes']])
+    # Galerkin n = 40: observed <= 4.5e-4 at both speeds (incl. the 2e-4 axial-jump offset of
+    # mode 3 at omega_bar = 100, model/exact.py); tolerance 1e-3
+    assert np.max(np.abs(eg)) < 1e-3
+    # FEM N = 144: 0.072 % at rest, 0.12 % at omega_bar = 100; tolerance 0.15 %
+    assert np.max(np.abs(ef)) < 1.5e-3
+    for m in c['modes']:
+        assert m['rel_error_galerkin'] == pytest.approx((m['galerkin'] - m['exact']) / m['exact'], rel=1e-12)
+    if omega_bar == 0.0:
+        # both are conforming Rayleigh-Ritz discretizations of a symmetric definite problem at
+        # rest: upper bounds of every exact frequency (min-max principle)
+        assert np.all(eg > 0) and np.all(ef > 0)
+
+
+def test_compare_command_json(capsys):
+    rc = cli.main(['compare', '--omega-bar', '100', '--json'])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0 and data['omega_bar'] == 100.0 and len(data['modes']) == 11
+    for got, want in zip(data['modes'], comparison(100.0)['modes']):
+        assert set(got) >= {'exact', 'galerkin', 'fem', 'rel_error_galerkin', 'rel_error_fem'}
+        for k in ('exact', 'galerkin', 'fem'):
+            assert got[k] == pytest.approx(want[k], rel=1e-7)    # scan vs scan: brentq tolerance
+
+
+def test_compare_command_text(capsys):
+    rc = cli.main(['compare', '--omega-bar', '0', '--modes', '3', '--harmonics', '10', '--elements', '36'])
+    out = capsys.readouterr().out.splitlines()
+    assert rc == 0 and len(out) == 5 and out[2].split()[:2] == ['1', '8.3804']
+
+
+def _observed_order(omega_bar):
+    w72, w144, w288 = fem_w(omega_bar, 72), fem_w(omega_bar, 144), fem_w(omega_bar, 288)
+    return np.log2((w72 - w144) / (w144 - w288))
+
+
+@pytest.mark.parametrize('omega_bar', [0.0, 100.0])
+def test_richardson_extrapolation_of_fem(omega_bar):
+    """(4 w_144 - w_72) / 3 assumes an h^2 error: it must beat N = 144 where that holds.
+
+    The reference is the exact solution the FEM converges to (at omega_bar = 100 the one with
+    the momentum flux in (5.6), model/fem.py).  Where the observed order (N = 72/144/288) is
+    ~2 (2.16-2.5: the symmetric modes at rest, modes 1, 2, 4, 5 at speed) the extrapolate
+    is at least 2x closer (observed 2.25x-8x; an order of 2.5 leaves a larger remainder).
+    Modes converging faster (observed order 3-3.7) are over-corrected, so at omega_bar = 100
+    the *largest* error is not reduced (1.24e-3 vs 1.17e-3); at rest it is (4.6e-4 vs 7.2e-4).
+    """
+    we = exact_w(omega_bar, 'consistent')
+    e144 = np.abs(fem_w(omega_bar, 144) / we - 1)
+    er = np.abs((4 * fem_w(omega_bar, 144) - fem_w(omega_bar, 72)) / 3 / we - 1)
+    p = _observed_order(omega_bar)
+    h2 = np.abs(p - 2.0) < 0.6
+    assert h2.sum() >= 4
+    assert np.all(er[h2] < e144[h2] / 2)
+    if omega_bar == 0.0:
+        assert er.max() < e144.max() and np.sqrt(np.mean(er ** 2)) < np.sqrt(np.mean(e144 ** 2))
+
+
+def test_fem_converges_at_second_order_toward_exact():
+    for ob in (0.0, 100.0):
+        we = exact_w(ob, 'consistent')
+        e = [np.abs(fem_w(ob, n) / we - 1) for n in (72, 144, 288)]
+        assert np.all(e[1] < e[0] / 3.5) and np.all(e[2] < e[1] / 3.5)   # >= order 1.8 everywhere
+
+
+# ------------------------------------------------------------------ mode shapes
+
+def shapes(method, omega_bar, k=5):
+    return cached(('shape', method, omega_bar), lambda: plots.mode_shapes(params(omega_bar), method, k))
+
+
+@pytest.mark.parametrize('omega_bar', [0.0, 100.0])
+@pytest.mark.parametrize('method', ['exact', 'fem', 'galerkin'])
+def test_sprung_mass_ratio_is_k_over_k_minus_ms_w2(method, omega_bar):
+    """Eq. (5.19) / the Z_s row of every model: Z_s / Z_u = k / (k - m_s w^2), real.
+
+    Exact and Galerkin: dense eigen/null-space solutions, round-off (1e-7 allows for the
+    ill-conditioned cancellation in the row when |Z_s| << |Z_u|).  FEM at omega_bar > 0:
+    shift-invert Arnoldi eigenvectors of the gyroscopic pencil with relative residual ~2e-8
+    (next test), which gives up to ~2e-6 here; 1e-5.
+    """
+    rtol = 1e-5 if (method == 'fem' and omega_bar > 0) else 1e-7
+    for s in shapes(method, omega_bar):
+        want = K / (K - M_S * s.omega ** 2)
+        if abs(s.Z_u) < 1e-6:            # antisymmetric mode at rest: no vertical hub motion
+            assert omega_bar == 0.0 and abs(s.Z_s) < 1e-9
+            continue
+        assert s.Z_s / s.Z_u == pytest.approx(want, rel=rtol, abs=1e-12)
+
+
+@pytest.mark.parametrize('method', ['exact', 'fem', 'galerkin'])
+def test_shapes_are_normalised_and_satisfy_the_contact_constraint(method):
+    for ob in (0.0, 100.0):
+        for s in shapes(method, ob):
+            assert np.max(np.abs(s.U)) <= 1.0 + 1e-9 and np.max(np.abs(s.U)) > 1.0 - 2e-4
+            # contact point phi = pi (= -pi): Z_u = U(pi), X_u = V(pi)  (3.1)-(3.2)
+            assert s.phi[0] == pytest.approx(-math.pi) and s.phi[-1] == pytest.approx(math.pi)
+            for end in (0, -1):
+                assert s.U[end] == pytest.approx(s.Z_u, abs=1e-9)
+                assert s.V[end] == pytest.approx(s.X_u, abs=1e-9)
+
+
+@pytest.mark.parametrize('omega_bar', [0.0, 100.0])
+def test_exact_modes_satisfy_their_boundary_conditions(omega_bar):
+    for s in shapes('exact', omega_bar):
+        m = exact.mode_shape(params(omega_bar), s.omega)
+        res = m.boundary_residuals()      # recomputed from U, V, independent of the matrix
+        assert max(res.values()) < 1e-8, res
+        r1, r2 = m.ode_residuals(np.linspace(-3.0, 3.0, 13))
+        assert np.max(r1) < 1e-8 and np.max(r2) < 1e-8
+
+
+@pytest.mark.parametrize('omega_bar', [0.0, 100.0])
+def test_fem_modes_solve_their_eigenproblem(omega_bar):
+    """(lambda^2 M + lambda G + K) q = 0 with lambda = j omega: <= 2e-10 at rest (eigsh), <= 2.4e-8
+    at omega_bar = 100 (eigs on the linearised gyroscopic pencil); tolerance 1e-9 / 1e-6."""
+    tol = 1e-9 if omega_bar == 0 else 1e-6
+    model = cached(('fem-model', omega_bar), lambda: fem.assemble(params(omega_bar), 144))
+    ms = fem.mode_shapes(model, n_modes=5)
+    for i, w in enumerate(ms.omega):
+        q = ms.q[:, i]
+        lam = 1j * w
+        r = (lam ** 2 * model.M + lam * model.G + model.K) @ q
+        assert np.linalg.norm(r) < tol * np.linalg.norm(model.K @ q)
+    # hub DOFs are the contact-node DOFs (constraint imposed exactly by elimination)
+    np.testing.assert_array_equal(ms.Z_u, ms.q[model.dofs.Z_u])
+    np.testing.assert_array_equal(ms.X_u, ms.q[model.dofs.X_u])
+
+
+def _corr(a, b):
+    return abs(np.vdot(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b))
+
+
+@pytest.mark.parametrize('omega_bar', [0.0, 100.0])
+def test_exact_fem_and_galerkin_shapes_coincide(omega_bar):
+    """U(phi) of exact vs FEM (on the FEM grid) and Galerkin: correlation > 0.999, same sign/phase."""
+    fe = shapes('fem', omega_bar)
+    ga = shapes('galerkin', omega_bar)
+    for i, f in enumerate(fe):
+        e = exact.mode_shape(params(omega_bar), shapes('exact', omega_bar)[i].omega, f.phi, normalize=None)
+        assert f.omega == pytest.approx(e.omega, rel=1.5e-3)
+        assert _corr(e.U, f.U) > 0.999 and _corr(e.V, f.V) > 0.999
+        # after the common normalisation (U = +1 at the max of |U| with phi <= 0) the shapes
+        # themselves agree, not only up to a complex factor
+        ex = shapes('exact', omega_bar)[i]
+        assert np.max(np.abs(np.interp(f.phi, ex.phi, ex.U.real) - f.U.real)) < 0.01
+        assert abs(ex.X_u - f.X_u) < 0.01 and abs(ex.Z_u - f.Z_u) < 0.01
+        g = ga[i]
+        assert _corr(ex.U, g.U) > 0.999 and _corr(ex.V, g.V) > 0.999
+        assert np.max(np.abs(ex.U - g.U)) < 0.01 and np.max(np.abs(ex.V - g.V)) < 0.01
+
+
+def test_shapes_command_json(capsys):
+    rc = cli.main(['shapes', '--method', 'fem', '--omega-bar', '100', '--elements', '72', '--modes', '3',
+                   '--json'])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0 and data['method'] == 'fem' and data['elements'] == 72 and len(data['modes']) == 3
+    phi = np.array(data['phi'])
+    for m in data['modes']:
+        U = np.array([complex(*z) for z in m['U']])
+        V = np.array([complex(*z) for z in m['V']])
+        assert U.shape == V.shape == phi.shape and len(m['Z_s']) == 2
+        assert np.max(np.abs(U)) == pytest.approx(1.0, abs=1e-6)    # tie rule: within 1e-7
+        assert complex(*m['Z_u']) == pytest.approx(U[-1], abs=1e-12)
+    rc = cli.main(['shapes', '--method', 'galerkin', '--harmonics', '10', '--modes', '2', '--points', '9'])
+    out = capsys.readouterr().out.splitlines()
+    assert rc == 0 and len(out) == 3 and 'Z_s/Z_u' in out[1]
