@@ -261,7 +261,7 @@ class DiscreteModalModel:
     y_k = Re(Cm (weight * z_k)) + D0 u_k + D1 u'_k + D2 u''_k
     """
 
-    CHUNK_BLOCKS = 512         # blocks per pass of the lifted simulator
+    CHUNK_BLOCKS = 1024        # blocks per pass of the lifted simulator
 
     def __init__(self, modal: ModalModel, dt: float, block: int = 64):
         self.modal, self.dt, self.block = modal, dt, int(block)
@@ -341,6 +341,7 @@ class DiscreteModalModel:
         if nb >= 4:
             Y, Rr, Ri, Rn, phiL = self._lifted
             p = len(self.names)
+            lhs_buf = np.empty((min(nb, self.CHUNK_BLOCKS), 2 * L + 2 * r))
             # chunks of blocks keep the temporaries in cache (about 1.4x faster than one pass)
             for b0 in range(0, nb, self.CHUNK_BLOCKS):
                 b1 = min(b0 + self.CHUNK_BLOCKS, nb)
@@ -352,7 +353,10 @@ class DiscreteModalModel:
                 for m in range(r):
                     zi = np.array([phiL[m] * z[m]])
                     zb[1:, m], _ = scipy.signal.lfilter([1.0], [1.0, -phiL[m]], inc[:, m], zi=zi)
-                lhs = np.hstack([Xb, zb[:-1].real, zb[:-1].imag])
+                lhs = lhs_buf[:b1 - b0]
+                lhs[:, :2 * L] = Xb
+                lhs[:, 2 * L:2 * L + r] = zb[:-1].real
+                lhs[:, 2 * L + r:] = zb[:-1].imag
                 np.matmul(lhs, Y, out=y[b0 * L:b1 * L].reshape(b1 - b0, L * p))
                 z = zb[-1]
             start = nb * L

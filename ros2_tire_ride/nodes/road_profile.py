@@ -66,6 +66,12 @@ class RoadProfilePublisher(Node):
             raise ParameterError('clock_rate', f'{self.clock_rate!r} is outside the allowed range (0, 1000]')
         self.frame_id = self.declare_parameter(
             'frame_id', 'road', ParameterDescriptor(description='frame_id of road/profile')).value
+        self.tick = self.declare_parameter(
+            'publish_period', TICK_S, ParameterDescriptor(
+                description='wall period of the publishing loop: samples due are sent in bursts this long '
+                            '(smaller: lower latency, more CPU) [s]', read_only=True)).value
+        if not (isinstance(self.tick, float) and 1e-4 <= self.tick <= 0.1):
+            raise ParameterError('publish_period', f'{self.tick!r} is outside the allowed range [0.0001, 0.1] s')
         self.road = None
         self.params = SchemaParameters(self, ROAD_PARAMS, self._check, self._apply)
         self.road = build_road(self.params.values)
@@ -79,7 +85,7 @@ class RoadProfilePublisher(Node):
         self.published = 0
         self.wall_start = time.monotonic()
         self.sim_now = CLOCK_START_S
-        self.timer = self.create_timer(TICK_S, self._tick, clock=self._wall_clock())
+        self.timer = self.create_timer(self.tick, self._tick, clock=self._wall_clock())
         self.get_logger().info(
             f'road {self.params.values["road.model"]} seed {getattr(self.road, "seed", None)}, {self.rate:g} Hz, '
             f'speed {self.speed:g} m/s' + (f', driving /clock at {self.clock_rate:g}x' if self.publish_clock else ''))
