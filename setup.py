@@ -27,6 +27,7 @@ setup(
             'hybrid_model_node = ros2_tire_ride.nodes.hybrid_model:main',
             'spectral_analysis_node = ros2_tire_ride.nodes.spectral_analysis:main',
             'tire-ride = ros2_tire_ride.cli:main',
+            'ride_bag = ros2_tire_ride.bag.cli:ride_bag_main',
         ],
     },
 )

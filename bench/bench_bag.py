@@ -1,0 +1,264 @@
+"""Benchmark of the bag tools (not a test): recording throughput and ``bag simulate`` speed.
+
+Recording: one publisher process sends every suite topic (road/profile,
+ride/contact_force, ride/body_acceleration, ride/state, ride/statistics,
+ride/spectrum with 513-bin spectra) at ``--rate`` Hz each for ``--seconds``
+wall seconds; ``ride_bag record`` (a separate process) records them.  The
+publisher reports how many messages it sent per topic; the bag is read back
+and counted: messages lost = sent - in the bag (must be 0).  Figures: the
+recorder's message and byte rates, its CPU time, the bag's write rate.
+
+Simulate: ``tire-ride bag simulate`` over a synthesized road bag of
+``--sim-seconds`` at the road rate of config/ride.yaml; speed as a multiple
+of real time (the simulation loop alone, and the whole command including
+start-up).
+
+    .venv/bin/python -m bench.bench_bag                  # 180 s recording, 60 s simulated
+    .venv/bin/python -m bench.bench_bag --seconds 30     # a short run
+    .venv/bin/python -m bench.bench_bag --storage sqlite3 --no-spectrum
+
+Every process runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own
+ROS_DOMAIN_ID.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+PUBLISHER = r'''
+import json, math, sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from geometry_msgs.msg import AccelStamped, WrenchStamped
+from ros2_tire_ride_msgs.msg import RideState, RideStatistics, RoadProfile, Spectrum
+rate, seconds, spectrum, need = float(sys.argv[1]), float(sys.argv[2]), sys.argv[3] == '1', int(sys.argv[4])
+rclpy.init()
+node = rclpy.create_node('bench_bag_publisher')
+qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+topics = {'road/profile': RoadProfile, 'ride/contact_force': WrenchStamped, 'ride/body_acceleration': AccelStamped,
+          'ride/state': RideState, 'ride/statistics': RideStatistics}
+if spectrum:
+    topics['ride/spectrum'] = Spectrum
+pubs = {t: node.create_publisher(c, t, qos) for t, c in topics.items()}
+t_end = time.monotonic() + 30
+while any(p.get_subscription_count() < need for p in pubs.values()) and time.monotonic() < t_end:
+    time.sleep(0.02)
+time.sleep(0.3)
+msgs = {t: c() for t, c in topics.items()}
+msgs['ride/statistics'].signal_names = ['T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s']
+msgs['ride/statistics'].units = ['N', 'N', 'm', 'm', 'm', 'm/s^2']
+msgs['ride/statistics'].mean_squares = [1.0] * 6
+msgs['ride/statistics'].rms = [1.0] * 6
+msgs['ride/statistics'].predicted_mean_squares = [1.0] * 6
+if spectrum:
+    msgs['ride/spectrum'].frequency = [0.1 * i for i in range(513)]
+    msgs['ride/spectrum'].psd = [1e-3] * 513
+sent = {t: 0 for t in topics}
+print('START', flush=True)
+t0 = time.monotonic()
+k = 0
+while True:
+    due = t0 + k / rate
+    if due - t0 >= seconds:
+        break
+    time.sleep(max(0.0, due - time.monotonic()))
+    ns = 1_000_000_000 + k * 1_000_000
+    for t, m in msgs.items():
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        pubs[t].publish(m)
+        sent[t] += 1
+    k += 1
+wall = time.monotonic() - t0
+for p in pubs.values():
+    p.wait_for_all_acked(rclpy.duration.Duration(seconds=10))
+print('SENT ' + json.dumps({'sent': sent, 'wall': wall}), flush=True)
+node.destroy_node()
+rclpy.try_shutdown()
+'''
+
+
+def ros_env():
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def _stop(proc, sig=signal.SIGINT, timeout=20.0):
+    if proc.poll() is None:
+        os.killpg(proc.pid, sig)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def _cpu_seconds(pid) -> float:
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return float('nan')
+
+
+def _peak_rss_mb(pid) -> float:
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmHWM:'):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float('nan')
+
+
+def bench_record(seconds: float, rate: float, storage: str, spectrum: bool, workdir: Path) -> dict:
+    from ros2_tire_ride.bag.reader import BagReader
+    env = ros_env()
+    bag = workdir / f'record_{storage}'
+    rec_log = open(workdir / 'recorder.log', 'w')
+    topics = ['road/profile', 'ride/contact_force', 'ride/body_acceleration', 'ride/state', 'ride/statistics']
+    if spectrum:
+        topics.append('ride/spectrum')
+    rec = subprocess.Popen([PY, '-m', 'ros2_tire_ride.bag.cli', 'record', '-o', str(bag), '-s', storage, *topics],
+                           env=env, stdout=rec_log, stderr=subprocess.STDOUT, start_new_session=True, cwd=ROOT)
+    pub = None
+    try:
+        t_wait = time.monotonic() + 30
+        while 'recording to' not in (workdir / 'recorder.log').read_text():
+            if rec.poll() is not None or time.monotonic() > t_wait:
+                raise RuntimeError('recorder did not start:\n' + (workdir / 'recorder.log').read_text())
+            time.sleep(0.05)
+        pub = subprocess.Popen([PY, '-c', PUBLISHER, str(rate), str(seconds), '1' if spectrum else '0', '1'],
+                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True)
+        out_lines = []
+        cpu0 = None
+        t_start = None
+        for line in pub.stdout:
+            out_lines.append(line)
+            if line.startswith('START'):
+                cpu0, t_start = _cpu_seconds(rec.pid), time.monotonic()
+            if line.startswith('SENT'):
+                break
+        pub.wait(60)
+        cpu1, t_stop = _cpu_seconds(rec.pid), time.monotonic()
+        sent_line = next((x for x in out_lines if x.startswith('SENT')), None)
+        if sent_line is None:
+            raise RuntimeError('publisher failed:\n' + ''.join(out_lines))
+        report = json.loads(sent_line[5:])
+        time.sleep(0.5)
+        rss = _peak_rss_mb(rec.pid)
+        _stop(rec)
+    finally:
+        if pub is not None:
+            _stop(pub, signal.SIGKILL)
+        _stop(rec)
+        rec_log.close()
+    with BagReader(bag) as b:
+        counts = {t.name.lstrip('/'): t.count for t in b.topics()}
+        t_read = time.perf_counter()
+        n_read = sum(1 for _ in b.messages())
+        t_read = time.perf_counter() - t_read
+        size = sum(f.stat().st_size for f in b.files)
+    sent = report['sent']
+    lost = {t: sent[t] - counts.get(t, 0) for t in sent}
+    total = sum(sent.values())
+    wall = report['wall']
+    return {'storage': storage, 'rate_per_topic_hz': rate, 'topics': len(sent), 'seconds': wall,
+            'sent': total, 'in_bag': sum(counts.get(t, 0) for t in sent), 'lost': lost,
+            'lost_total': sum(lost.values()), 'msg_per_s': total / wall, 'bag_bytes': size,
+            'write_mb_per_s': size / wall / 1e6, 'recorder_cpu_s': cpu1 - cpu0,
+            'recorder_cpu_fraction': (cpu1 - cpu0) / (t_stop - t_start), 'read_back_msg_per_s': n_read / t_read,
+            'recorder_peak_rss_mb': rss}
+
+
+def bench_simulate(sim_seconds: float, workdir: Path) -> dict:
+    from ros2_tire_ride.bag.simulate import simulate_bag
+    from ros2_tire_ride.bag.typestore import ROAD_TYPE, suite_typestore
+    from ros2_tire_ride.bag.writer import BagWriter, default_qos
+    from ros2_tire_ride.model.parameters import load_parameter_file
+    from ros2_tire_ride.model.road import road_psd_from_model, synthesize_road
+
+    values = load_parameter_file(ROOT / 'config' / 'ride.yaml')
+    fs, v = values['road.sample_rate'], values['speed']
+    road = synthesize_road(road_psd_from_model(values['road.model']), values['road.length'],
+                           0.2 / values['road.n_max'], values['road.seed'], values['road.n_min'], values['road.n_max'])
+    ts = suite_typestore()
+    T = ts.types
+    road_bag = workdir / 'road'
+    n = int(sim_seconds * fs)
+    with BagWriter(road_bag, typestore=ts) as w:
+        c = w.add_connection('/road/profile', ROAD_TYPE, [default_qos()])
+        for k in range(n):
+            ns = 1_000_000_000 + int(round(k * 1e9 / fs))
+            x = v * k / fs
+            z, slope = road.evaluate(x)
+            m = T[ROAD_TYPE](header=T['std_msgs/msg/Header'](
+                stamp=T['builtin_interfaces/msg/Time'](sec=ns // 10 ** 9, nanosec=ns % 10 ** 9), frame_id='road'),
+                distance=x, elevation=float(z), elevation_rate=float(v * slope), speed=v)
+            w.write(c, ns, bytes(ts.serialize_cdr(m, ROAD_TYPE)))
+    res = simulate_bag(road_bag, values, workdir / 'sim_out')
+    t0 = time.perf_counter()
+    cmd = subprocess.run([str(Path(PY).parent / 'tire-ride'), 'bag', 'simulate', str(road_bag), '--params',
+                          str(ROOT / 'config' / 'ride.yaml'), '--out', str(workdir / 'sim_out_cli')],
+                         capture_output=True, text=True)
+    t_cmd = time.perf_counter() - t0
+    if cmd.returncode:
+        raise RuntimeError(cmd.stderr)
+    return {'simulated_s': res.simulated_s, 'road_samples': res.samples, 'outputs': res.outputs,
+            'loop_wall_s': res.wall_s, 'real_time_factor_loop': res.real_time_factor,
+            'command_wall_s': t_cmd, 'real_time_factor_command': res.simulated_s / t_cmd}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--seconds', type=float, default=180.0, help='recording time, wall s')
+    ap.add_argument('--rate', type=float, default=1000.0, help='messages per second on each topic')
+    ap.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    ap.add_argument('--no-spectrum', action='store_true', help='leave out ride/spectrum (8 kB messages)')
+    ap.add_argument('--sim-seconds', type=float, default=60.0, help='simulated seconds for bag simulate')
+    ap.add_argument('--skip-record', action='store_true')
+    ap.add_argument('--skip-simulate', action='store_true')
+    ap.add_argument('--json', action='store_true')
+    args = ap.parse_args(argv)
+    out = {}
+    with tempfile.TemporaryDirectory(prefix='bench_bag_') as tmp:
+        tmp = Path(tmp)
+        if not args.skip_record:
+            r = out['record'] = bench_record(args.seconds, args.rate, args.storage, not args.no_spectrum, tmp)
+            if not args.json:
+                print(f"record ({r['storage']}): {r['topics']} topics x {r['rate_per_topic_hz']:g} Hz for "
+                      f"{r['seconds']:.1f} s: {r['sent']} sent, {r['in_bag']} in the bag, lost {r['lost_total']} "
+                      f"{r['lost']}")
+                print(f"  {r['msg_per_s']:.0f} msg/s, bag {r['bag_bytes'] / 1e6:.1f} MB written at "
+                      f"{r['write_mb_per_s']:.2f} MB/s; recorder CPU {r['recorder_cpu_fraction'] * 100:.0f} % of "
+                      f"one core, peak RSS {r['recorder_peak_rss_mb']:.0f} MB; read back at "
+                      f"{r['read_back_msg_per_s']:.0f} msg/s")
+        if not args.skip_simulate:
+            s = out['simulate'] = bench_simulate(args.sim_seconds, tmp)
+            if not args.json:
+                print(f"simulate: {s['simulated_s']:.1f} s simulated ({s['road_samples']} road samples, "
+                      f"{s['outputs']} outputs): loop {s['loop_wall_s']:.2f} s = {s['real_time_factor_loop']:.1f}x "
+                      f"real time; whole command {s['command_wall_s']:.2f} s = "
+                      f"{s['real_time_factor_command']:.1f}x")
+    if args.json:
+        print(json.dumps(out))
+    lost = out.get('record', {}).get('lost_total', 0)
+    return 1 if lost else 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,353 @@
+"""Command line of the bag tools: ``ride_bag {record,play,info,analyze,simulate}`` and ``tire-ride bag ...``.
+
+``ride_bag record`` and ``ride_bag play`` are ROS nodes (options spelled as
+in ``ros2 bag record`` / ``ros2 bag play``; ``--ros-args ...`` goes to
+rclpy).  ``info``, ``analyze`` and ``simulate`` run without ROS, and are
+also ``tire-ride bag info|analyze|simulate``.
+
+Bad input (a missing, truncated or corrupt bag, a missing metadata file,
+an unknown type, a bad option value) exits with status 2 and one line
+``<prog>: error: <file>: <problem>``, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import sys
+from pathlib import Path
+
+from ..model.parameters import ParameterError
+from .errors import BagError
+
+__all__ = ['register', 'ride_bag_main', 'build_ride_bag_parser']
+
+
+def _config_dir() -> Path:
+    from ..cli import config_dir
+    return config_dir()
+
+
+def _values(args, default='ride.yaml'):
+    from ..model.parameters import load_parameter_file
+    path = args.params or _config_dir() / default
+    return load_parameter_file(path), path
+
+
+def _print_json(data):
+    def default(o):
+        import numpy as np
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, (np.floating, np.integer)):
+            return o.item()
+        return str(o)
+    print(json.dumps(data, default=default))
+
+
+# ---------------------------------------------------------------- info
+def cmd_info(args):
+    from .reader import bag_info, verify_bag
+    info = bag_info(args.bag)
+    if args.verify:
+        info['verified'] = verify_bag(args.bag)
+    if args.json:
+        _print_json(info)
+        return 0
+    start = info['start_ns'] * 1e-9
+    end = info['end_ns'] * 1e-9
+
+    def when(t):
+        if t > 1e8:      # wall-clock epoch time
+            return datetime.datetime.fromtimestamp(t).strftime('%b %d %Y %H:%M:%S.%f')[:-3] + f' ({t:.9f})'
+        return f'{t:.9f} s (simulated)'
+
+    size = info['size_bytes']
+    unit = next(((size / 1024 ** k, u) for k, u in ((3, 'GiB'), (2, 'MiB'), (1, 'KiB')) if size >= 1024 ** k),
+                (size, 'B'))
+    lines = [
+        f"Files:             {', '.join(f['path'] for f in info['files'])}",
+        f'Bag size:          {unit[0]:.1f} {unit[1]}',
+        f"Storage id:        {info['storage']}",
+        f"Metadata version:  {info['version'] if info['version'] is not None else '(no metadata.yaml)'}"
+        + (f"   (ROS distro: {info['ros_distro']})" if info['ros_distro'] else ''),
+        f"Duration:          {info['duration_s']:.9f} s",
+        f'Start:             {when(start)}' if info['message_count'] else 'Start:             -',
+        f'End:               {when(end)}' if info['message_count'] else 'End:               -',
+        f"Messages:          {info['message_count']}",
+    ]
+    width = max((len(t['name']) for t in info['topics']), default=0)
+    twidth = max((len(t['type']) for t in info['topics']), default=0)
+    for i, t in enumerate(info['topics']):
+        head = 'Topic information: ' if i == 0 else ' ' * 19
+        lines.append(f"{head}Topic: {t['name']:<{width}} | Type: {t['type']:<{twidth}} | "
+                     f"Count: {t['count']:>8} | Serialization Format: {t['serialization_format']} | "
+                     f"Definition: {t['definition']}")
+    if not info['topics']:
+        lines.append('Topic information: (none)')
+    if args.verify:
+        lines.append(f"Verified:          every message decodes ({sum(info['verified'].values())} messages)")
+    print('\n'.join(lines))
+    return 0
+
+
+# ---------------------------------------------------------------- analyze
+def cmd_analyze(args):
+    from ..model.statistics import SIGNAL_UNITS, SIGNALS
+    from .analyze import analyze_bag, plot_analysis
+    values, _ = _values(args)
+    if args.window is not None:
+        from ..model.parameters import validate_value
+        validate_value('spectral.window', args.window)
+    a = analyze_bag(args.bag, values, topic=args.topic, window=args.window, end=args.end,
+                    predict=not args.no_predict)
+    if args.plot:
+        plot_analysis(a, args.plot)
+    if args.json:
+        d = a.as_dict()
+        if not args.spectra:
+            d['spectra'] = {s: {'averages': v['averages'], 'points': len(v['frequency'])}
+                            for s, v in d['spectra'].items()}
+        _print_json(d)
+        return 0
+    lines = [f'{a.bag}: {a.topic}, {a.messages} messages, {a.averaging} window {a.window:g} s '
+             f'({a.n_window} samples at {a.fs:g} Hz), {a.sample_count} in the window '
+             f'[{a.t_first:.3f}, {a.t_last:.3f}] s, speed {a.speed:g} m/s']
+    c = a.counters
+    if c['dropped_nonfinite'] or c['dropped_backwards'] or c['resets']:
+        lines.append(f"dropped {c['dropped_nonfinite']} non-finite, {c['dropped_backwards']} backwards; "
+                     f"{c['resets']} restarts")
+    hdr = f"{'signal':<7} {'unit':<6} {'mean square':>13} {'RMS':>12}"
+    if a.prediction:
+        hdr += f" {'predicted MS':>13} {'ratio':>7}"
+    rep = a.report
+    if rep:
+        hdr += f" {'node report MS':>15}"
+    if a.spectra:
+        hdr += f" {'PSD peak Hz':>11}"
+    lines.append(hdr)
+    for j, s in enumerate(SIGNALS):
+        row = f'{s:<7} {SIGNAL_UNITS[s]:<6} {a.mean_squares[s]:>13.6g} {a.rms[s]:>12.6g}'
+        if a.prediction:
+            p = a.prediction[s]
+            row += f' {p:>13.6g} {a.mean_squares[s] / p if p else math.nan:>7.3f}'
+        if rep:
+            k = rep['signals'].index(s) if s in rep['signals'] else None
+            row += f" {rep['mean_squares'][k] if k is not None else math.nan:>15.6g}"
+        if a.spectra:
+            f, p, _n = a.spectra[s]
+            row += f' {f[1:][p[1:].argmax()] if len(f) > 1 else math.nan:>11.3g}'
+        lines.append(row)
+    if a.prediction:
+        lines.append(f'prediction over {a.band_hz[0]:.4g}-{a.band_hz[1]:.4g} Hz at {a.speed:g} m/s')
+    if rep:
+        lines.append(f"node report: last ride/statistics at {rep['stamp']:.3f} s, {rep['sample_count']} samples "
+                     f"(its window ends when that report was made; use --end to align)")
+    if args.plot:
+        lines.append(f'plot: {args.plot}')
+    print('\n'.join(lines))
+    return 0
+
+
+# ---------------------------------------------------------------- simulate
+def cmd_simulate(args):
+    from .simulate import node_parameter, simulate_bag
+    if args.params is None:
+        raise BagError(None, '--params FILE is required (the suspension/tire of the what-if run)')
+    values, path = _values(args)
+    frame = node_parameter(path, 'hybrid_model_node', 'frame_id', 'base_link')
+    contact = node_parameter(path, 'hybrid_model_node', 'contact_frame_id', 'tire_contact')
+    res = simulate_bag(args.road_bag, values, args.out, topic=args.topic, storage=args.storage,
+                       distro=args.distro, frame_id=str(frame), contact_frame_id=str(contact),
+                       copy_road=args.copy_road, log=lambda m: print(f'warning: {m}', file=sys.stderr))
+    if args.json:
+        _print_json(res.as_dict())
+        return 0
+    c = res.counters
+    print(f'{res.out_bag}: {res.outputs} outputs per topic from {res.samples} road samples on {res.road_topic} '
+          f'({res.simulated_s:.3f} s simulated in {res.wall_s:.2f} s, {res.real_time_factor:.1f}x real time); '
+          f"{c['swaps']} model swaps, {res.refused_speeds} refused speeds, dropped "
+          f"{c['dropped_nonfinite'] + c['dropped_backwards']}, {c['resets']} restarts")
+    return 0
+
+
+# ---------------------------------------------------------------- parsers
+def _add_info(p):
+    p.add_argument('bag', help='bag directory (or a .mcap / .db3 file)')
+    p.add_argument('--verify', action='store_true', help='decode every message (types, counts, corruption)')
+    p.set_defaults(func=cmd_info)
+
+
+def _add_analyze(p):
+    p.add_argument('bag', help='bag with ride/state (RideState)')
+    p.add_argument('--topic', help='RideState topic (default: the one ending in ride/state)')
+    p.add_argument('--window', type=float, help='window s (default: spectral.window of --params)')
+    p.add_argument('--end', type=float, help='analyse the samples stamped up to END s (default: all)')
+    p.add_argument('--plot', type=Path, metavar='FILE.png', help='write time histories and spectra')
+    p.add_argument('--no-predict', action='store_true', help='skip the frequency-domain prediction')
+    p.add_argument('--spectra', action='store_true', help='with --json: include the full spectra')
+    p.set_defaults(func=cmd_analyze)
+
+
+def _add_simulate(p):
+    p.add_argument('road_bag', help='bag with road/profile (RoadProfile)')
+    p.add_argument('--out', required=True, type=Path, help='output bag directory (must not exist)')
+    p.add_argument('--topic', help='RoadProfile topic (default: the one ending in road/profile)')
+    p.add_argument('-s', '--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--distro', default='kilted', help='kilted/jazzy: metadata v9; humble: v8')
+    p.add_argument('--copy-road', action='store_true', help='copy the road topic into the output bag')
+    p.set_defaults(func=cmd_simulate)
+
+
+def register(sub, common):
+    """``tire-ride bag info|analyze|simulate`` (called by ros2_tire_ride.cli.build_parser)."""
+    bag = sub.add_parser('bag', help='rosbag2 tools: info, analyze, simulate (offline)',
+                         description='Offline rosbag2 tools (record and play: the ride_bag command).')
+    bsub = bag.add_subparsers(dest='bag_command', required=True)
+    _add_info(common(bsub.add_parser('info', help='topics, types, counts, duration, storage')))
+    _add_analyze(common(bsub.add_parser('analyze', help="the spectral node's statistics offline",
+                                        description=ANALYZE_DOC)))
+    _add_simulate(common(bsub.add_parser('simulate', help='hybrid model over a recorded road',
+                                         description=SIMULATE_DOC)))
+
+
+ANALYZE_DOC = ("Mean squares, RMS and Welch spectra of ride/state as the spectral-analysis node computes them "
+               "(its window: the last round(spectral.window * model.publish_rate) samples), beside the "
+               "frequency-domain prediction.  --params defaults to config/ride.yaml (the node suite's file).")
+SIMULATE_DOC = ("Run the hybrid model over the road/profile of ROAD_BAG with the suspension and tire of --params "
+                "(a what-if run) and write the hybrid-model node's outputs to --out.")
+
+
+def _ros2_duration(text):
+    v = float(text)
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f'{text} must be >= 0')
+    return v
+
+
+def _custom_data(items):
+    out = {}
+    for item in items or ():
+        if '=' not in item:
+            raise BagError(None, f'--custom-data {item!r}: expected KEY=VALUE')
+        k, v = item.split('=', 1)
+        out[k] = v
+    return out
+
+
+def build_ride_bag_parser():
+    ap = argparse.ArgumentParser(prog='ride_bag', description='Record, play, inspect, analyse and simulate '
+                                 'rosbag2 bags of the ros2_tire_ride suite.')
+    sub = ap.add_subparsers(dest='command', required=True)
+
+    def common(p):
+        p.add_argument('--params', type=Path, help='parameter YAML (default: config/ride.yaml)')
+        p.add_argument('--json', action='store_true', help='machine-readable output')
+        return p
+
+    p = sub.add_parser('record', help='record topics to a bag (a ROS node)')
+    p.add_argument('topics_pos', nargs='*', metavar='TOPIC', help='topics (default: the suite\'s topics)')
+    p.add_argument('--topics', nargs='+', default=[], metavar='TOPIC', help='topics to record')
+    p.add_argument('-a', '--all', action='store_true', help='record every topic discovered')
+    p.add_argument('--include-hidden-topics', action='store_true', help='with --all: hidden topics too')
+    p.add_argument('-o', '--output', type=Path, help='bag directory (default: rosbag2_<date>)')
+    p.add_argument('-s', '--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--distro', choices=('kilted', 'jazzy', 'rolling', 'iron', 'humble'), default='kilted',
+                   help='reader to target: humble writes metadata version 8, the others 9')
+    p.add_argument('--metadata-version', type=int, choices=(8, 9), help='override the metadata version')
+    p.add_argument('-b', '--max-bag-size', type=int, default=0, help='split at this many bytes (0: never)')
+    p.add_argument('-d', '--max-bag-duration', type=_ros2_duration, default=0.0,
+                   help='split after this many seconds of bag time (0: never)')
+    p.add_argument('--duration', type=_ros2_duration, default=0.0,
+                   help='stop after this many wall seconds (0: until a signal)')
+    p.add_argument('--max-total-size', type=int, default=0, help='stop after this many bytes of messages')
+    p.add_argument('--use-sim-time', action='store_true', help='stamp messages with /clock')
+    p.add_argument('--node-name', default='ride_bag_recorder')
+    p.add_argument('--qos-depth', type=int, default=10000,
+                   help='subscription depth (>= 100): messages held while the recorder is busy')
+    p.add_argument('--custom-data', nargs='*', metavar='KEY=VALUE', help='custom_data of the metadata')
+    p.set_defaults(func=cmd_record)
+
+    p = sub.add_parser('play', help='publish a bag with its recorded timing (a ROS node)')
+    p.add_argument('bag')
+    p.add_argument('-r', '--rate', type=float, default=1.0, help='rate factor')
+    p.add_argument('-l', '--loop', action='store_true')
+    p.add_argument('--clock', type=float, nargs='?', const=40.0, default=0.0, metavar='HZ',
+                   help='publish /clock at HZ (default 40) with the bag time')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
+    p.add_argument('-m', '--remap', nargs='+', metavar='OLD:=NEW', help='publish topic OLD as NEW')
+    p.add_argument('--delay', type=_ros2_duration, default=0.0, help='sleep before playing, s')
+    p.add_argument('--start-offset', type=_ros2_duration, default=0.0, help='skip the first seconds of the bag')
+    p.add_argument('--wait-for-subscribers', type=int, nargs='?', const=1, default=0, metavar='N',
+                   help='start when every played topic has N subscribers (default 1)')
+    p.add_argument('--wait-timeout', type=_ros2_duration, default=30.0,
+                   help='longest wait for --wait-for-subscribers, s (then play anyway, with a warning)')
+    p.add_argument('--node-name', default='ride_bag_player')
+    p.set_defaults(func=cmd_play)
+
+    _add_info(common(sub.add_parser('info', help='topics, types, counts, duration, storage')))
+    _add_analyze(common(sub.add_parser('analyze', help="the spectral node's statistics offline",
+                                       description=ANALYZE_DOC)))
+    _add_simulate(common(sub.add_parser('simulate', help='hybrid model over a recorded road',
+                                        description=SIMULATE_DOC)))
+    return ap
+
+
+def cmd_record(args):
+    from .recorder import run_record
+    args.topics = list(args.topics_pos) + list(args.topics)
+    if args.topics and args.all:
+        raise BagError(None, 'give topics or --all, not both')
+    if args.qos_depth < 100:
+        raise BagError(None, f'--qos-depth {args.qos_depth} is below 100 (bursts would be lost)')
+    if args.max_bag_size < 0 or args.max_total_size < 0:
+        raise BagError(None, 'sizes must be >= 0')
+    if args.output is None:
+        args.output = Path(datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S'))
+    if args.output.exists():
+        raise BagError(args.output, 'exists already; choose a new output directory')
+    args.custom_data = _custom_data(args.custom_data)
+    return run_record(args, args.ros_args)
+
+
+def cmd_play(args):
+    from .player import run_play
+    return run_play(args, args.ros_args)
+
+
+def _split_ros_args(argv):
+    """(own args, rclpy args): ``--ros-args ... [--]`` goes to rclpy, the rest to argparse."""
+    own, ros = [], []
+    i = 0
+    while i < len(argv):
+        if argv[i] == '--ros-args':
+            j = i + 1
+            while j < len(argv) and argv[j] not in ('--', '--ros-args'):
+                j += 1
+            ros += argv[i:j]
+            i = j + 1 if j < len(argv) and argv[j] == '--' else j
+            continue
+        own.append(argv[i])
+        i += 1
+    return own, ros
+
+
+def ride_bag_main(argv=None) -> int:
+    """Entry point of the ``ride_bag`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    own, ros = _split_ros_args(argv)
+    args = build_ride_bag_parser().parse_args(own)
+    args.ros_args = ['ride_bag'] + ros
+    try:
+        rc = args.func(args)
+    except (BagError, ParameterError) as exc:
+        print(f'ride_bag {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == '__main__':
+    raise SystemExit(ride_bag_main())

@@ -1,0 +1,194 @@
+"""``ride_bag play``: publish a bag's messages with their recorded timing, as ``ros2 bag play`` does.
+
+The serialized bytes from the bag are published as they are (rclpy's
+``Publisher.publish(bytes)``): no decode or encode.  Message ``k`` with bag
+time t_k goes out at wall time w_0 + (t_k - t_0) / rate (``-r``), where t_0
+is the first message's time (plus ``--start-offset``); ``-l`` loops (the bag
+time restarts, so the header stamps jump back: the nodes restart their
+integration and statistics on that jump).  ``--clock [HZ]`` publishes
+``/clock`` with the bag time at HZ (40 by default, like rosbag2) and before
+the first message, so nodes with ``use_sim_time`` follow the bag.
+
+Publishers use the recorded offered QoS (reliability, durability) with a
+depth of at least 1000 for reliable topics, so a replay at a high rate does
+not drop messages.  ``--wait-for-subscribers`` holds the start until every
+publisher has a matched subscription (otherwise the first messages go to no
+one, as with rosbag2; ``--wait-for-subscribers 2`` when a recorder listens
+too); at the end the player waits (up to 5 s) until
+reliable subscribers have acknowledged everything.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+
+from .errors import BagError
+from .reader import BagReader
+from .recorder import _Stop, message_class
+
+__all__ = ['run_play', 'parse_remaps']
+
+
+def parse_remaps(items) -> dict:
+    """``old:=new`` pairs -> {'/old': '/new'} (names made absolute)."""
+    out = {}
+    for item in items or ():
+        if ':=' not in item:
+            raise BagError(None, f'--remap {item!r}: expected old:=new')
+        old, new = item.split(':=', 1)
+        if not old or not new:
+            raise BagError(None, f'--remap {item!r}: expected old:=new')
+        out[old if old.startswith('/') else '/' + old] = new if new.startswith('/') else '/' + new
+    return out
+
+
+def _qos(conn_qos):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    reliable, transient, depth = True, False, 1000
+    if conn_qos:
+        q = conn_qos[0]
+        reliable = q.reliability.name != 'BEST_EFFORT'
+        transient = q.durability.name == 'TRANSIENT_LOCAL'
+        depth = max(int(q.depth) or 1, 1000 if reliable else 100)
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
+
+
+def run_play(opts, ros_args) -> int:
+    """Play the bag ``opts.bag``; returns the exit status."""
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+
+    if not opts.rate > 0:
+        raise BagError(opts.bag, f'--rate {opts.rate:g} must be > 0')
+    remaps = parse_remaps(opts.remap)
+    stop = _Stop()
+    bag = BagReader(opts.bag).open()
+    try:
+        topics = bag.topics()
+        names = {t.name for t in topics}
+        if opts.topics:
+            want = {t if t.startswith('/') else '/' + t for t in opts.topics}
+            missing = want - names
+            if missing:
+                raise BagError(bag.path, 'has no topic ' + ', '.join(sorted(missing)) + '; topics: '
+                               + ', '.join(sorted(names)))
+        else:
+            want = set(names)
+        if opts.clock:
+            want.discard('/clock')          # the player's own clock replaces the recorded one
+        classes = {}
+        for t in topics:
+            if t.name not in want or t.count == 0:
+                continue
+            try:
+                classes[t.name] = (message_class(t.type), t)
+            except BagError as exc:
+                if opts.topics:
+                    raise BagError(bag.path, f'topic {t.name}: {exc.problem}') from None
+                print(f'ride_bag play: warning: {t.name}: {exc.problem}; not played', file=sys.stderr)
+        if not classes:
+            raise BagError(bag.path, 'has no message to play' + (' on ' + ', '.join(sorted(want)) if want else ''))
+        stop.install()
+        try:
+            rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as exc:  # noqa: BLE001
+            raise BagError(opts.bag, f'cannot start ROS: {exc}') from None
+        node = Node(opts.node_name)
+        try:
+            pubs = {name: node.create_publisher(cls, remaps.get(name, name), _qos(t.qos))
+                    for name, (cls, t) in classes.items()}
+            clock_pub = None
+            if opts.clock:
+                from rclpy.qos import QoSProfile
+                from rosgraph_msgs.msg import Clock
+                clock_pub = node.create_publisher(Clock, '/clock', QoSProfile(depth=100))
+            need = int(opts.wait_for_subscribers or 0)
+            if need > 0:
+                t_end = time.monotonic() + opts.wait_timeout
+                while not stop.requested and time.monotonic() < t_end and \
+                        any(p.get_subscription_count() < need for p in pubs.values()):
+                    time.sleep(0.02)
+                lonely = [f'{n} ({p.get_subscription_count()})' for n, p in pubs.items()
+                          if p.get_subscription_count() < need]
+                if lonely:
+                    node.get_logger().warning(f'fewer than {need} subscribers after {opts.wait_timeout:g} s on '
+                                              + ', '.join(lonely))
+                for name, pub in pubs.items():
+                    who = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                                 for i in node.get_subscriptions_info_by_topic(remaps.get(name, name)))
+                    print(f'ride_bag play: {remaps.get(name, name)}: {pub.get_subscription_count()} matched; '
+                          f"subscribers known: {', '.join(who) or '-'}", flush=True)
+            if opts.delay > 0:
+                time.sleep(opts.delay)
+            print(f'ride_bag play: {bag.path}: ' + ', '.join(f'{n} -> {remaps.get(n, n)}' if n in remaps else n
+                                                               for n in sorted(pubs))
+                  + f' at {opts.rate:g}x' + (' (loop)' if opts.loop else '')
+                  + (f', /clock at {opts.clock:g} Hz' if opts.clock else ''), flush=True)
+            t_play = time.monotonic()
+            sent = _play_loop(bag, pubs, clock_pub, opts, stop)
+            t_play = time.monotonic() - t_play
+            for p in pubs.values():
+                if stop.hard:
+                    break
+                p.wait_for_all_acked(Duration(seconds=5.0))
+            print(f'ride_bag play: published {sum(sent.values())} messages in {t_play:.3f} s ('
+                  + ', '.join(f'{n}: {k}' for n, k in sorted(sent.items())) + ')'
+                  + (f'; stopped by {signal.Signals(stop.signal).name}' if stop.signal else ''), flush=True)
+            return 0
+        finally:
+            node.destroy_node()
+            if rclpy.ok():
+                rclpy.try_shutdown()
+    finally:
+        bag.close()
+
+
+def _play_loop(bag, pubs, clock_pub, opts, stop) -> dict:
+    from rosgraph_msgs.msg import Clock
+
+    sent = {n: 0 for n in pubs}
+    rate = float(opts.rate)
+    period = 1.0 / opts.clock if opts.clock else None
+    offset_ns = int(round(opts.start_offset * 1e9))
+    clock_msg = Clock()
+
+    def publish_clock(t_ns):
+        clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
+        clock_pub.publish(clock_msg)
+
+    while True:
+        t0 = bag.start_ns + offset_ns
+        w0 = None
+        next_clock = None
+        for topic, _typ, t_ns, raw in bag.messages(list(pubs), check_counts=not offset_ns):
+            if t_ns < t0:
+                continue
+            if w0 is None:
+                w0 = time.monotonic()
+                if clock_pub is not None:
+                    publish_clock(t0)
+                    next_clock = w0 + period
+            due = w0 + (t_ns - t0) * 1e-9 / rate
+            while True:
+                if stop.requested:
+                    return sent
+                now = time.monotonic()
+                if clock_pub is not None and now >= next_clock:
+                    # bag time now; never ahead of the next message
+                    publish_clock(min(t0 + (now - w0) * rate * 1e9, t_ns))
+                    next_clock += period
+                    if next_clock < now:
+                        next_clock = now + period
+                if now >= due:
+                    break
+                wake = due if clock_pub is None else min(due, next_clock)
+                time.sleep(min(max(wake - now, 0.0), 0.05))
+            pubs[topic].publish(raw if isinstance(raw, bytes) else bytes(raw))
+            sent[topic] += 1
+        if not opts.loop or stop.requested or w0 is None:
+            return sent

@@ -1,0 +1,214 @@
+"""Recordings stopped by SIGINT / SIGTERM: every message received before the signal is in a readable bag.
+
+One publisher process sends /road/profile and /ride/state at 1 kHz with a
+sequence number (distance = k, t_z = k): a burst of 1500 each, a 2 s pause,
+then a steady stream.  Four recorders listen (mcap and sqlite3, one with
+--distro humble, one splitting every 30 kB):
+
+* stopped during the pause (SIGINT / SIGTERM): the bag holds exactly what
+  was sent, 1500 + 1500, since all of it had arrived;
+* stopped mid-stream: the bag holds an unbroken prefix 0..m-1 of each
+  topic, with m at least what the publisher had sent 50 ms before the
+  signal (1 kHz on loopback arrives in < 1 ms; 50 ms is the margin for a
+  busy machine), and more (the recorder drains what had arrived).
+
+The counts come from the publisher (what it sent) and from the bag (what
+rosbags, the mcap library and sqlite3 find in it).
+"""
+import signal
+import sqlite3
+import subprocess
+import time
+
+import pytest
+import yaml
+
+from ros2_tire_ride.bag.reader import BagReader, verify_bag
+
+from test_bag_support import PY, ROOT, Proc, ride_bag_cmd
+
+N_BURST = 1500
+PUBLISHER = r'''
+import sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from ros2_tire_ride_msgs.msg import RideState, RoadProfile
+import os
+need, burst, go = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+rclpy.init()
+node = rclpy.create_node('fault_publisher')
+qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+pr, ps = node.create_publisher(RoadProfile, 'road/profile', qos), node.create_publisher(RideState, 'ride/state', qos)
+t_end = time.monotonic() + 60
+while (min(pr.get_subscription_count(), ps.get_subscription_count()) < need or not os.path.exists(go)) \
+        and time.monotonic() < t_end:
+    time.sleep(0.02)
+print('GO', flush=True)
+time.sleep(0.2)
+r, s = RoadProfile(), RideState()
+k = 0
+def send():
+    global k
+    ns = 1_000_000_000 + k * 1_000_000
+    r.header.stamp.sec, r.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    s.header.stamp = r.header.stamp
+    r.distance = float(k)
+    s.t_z = float(k)
+    pr.publish(r)
+    ps.publish(s)
+    k += 1
+t0 = time.monotonic()
+while k < burst:
+    time.sleep(max(0.0, t0 + k / 1000.0 - time.monotonic()))
+    send()
+pr.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+ps.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+print(f'PAUSE {k} {time.monotonic():.6f}', flush=True)
+time.sleep(2.0)
+print(f'RESUME {time.monotonic():.6f}', flush=True)
+t0, j = time.monotonic(), 0
+try:
+    while True:
+        time.sleep(max(0.0, t0 + j / 1000.0 - time.monotonic()))
+        send()
+        j += 1
+        if k % 20 == 0:
+            print(f'SENT {k} {time.monotonic():.6f}', flush=True)   # k messages sent by then
+except KeyboardInterrupt:
+    pass
+'''
+
+RECORDERS = {
+    'int_pause': (signal.SIGINT, 'pause', ['-s', 'mcap']),
+    'term_pause': (signal.SIGTERM, 'pause', ['-s', 'sqlite3', '--distro', 'humble']),
+    'int_stream': (signal.SIGINT, 'stream', ['-s', 'mcap', '-b', '30000']),
+    'term_stream': (signal.SIGTERM, 'stream', ['-s', 'sqlite3']),
+}
+
+
+def _sent_before(lines, t):
+    """Messages per topic the publisher had sent by monotonic time ``t`` (a lower bound)."""
+    best = 0
+    for line in lines:
+        parts = line.split()
+        if parts and parts[0] in ('SENT', 'PAUSE') and float(parts[2]) <= t:
+            best = max(best, int(parts[1]))
+    return best
+
+
+@pytest.fixture(scope='module')
+def recordings(tmp_path_factory):
+    d = tmp_path_factory.mktemp('faults')
+    recs, pub = {}, None
+    signalled = {}
+    try:
+        for name, (_sig, _when, extra) in RECORDERS.items():
+            recs[name] = Proc(ride_bag_cmd('record', '-o', d / name, *extra, 'road/profile', 'ride/state'),
+                              d / f'{name}.log')
+        for name, p in recs.items():
+            assert p.wait_for('recording to', 30), p.output()
+        # one more: every topic that has a publisher, stopping by itself
+        recs['all'] = Proc(ride_bag_cmd('record', '-o', d / 'all', '-a', '--duration', '4'), d / 'all.log')
+        go = d / 'go'
+        pub = Proc([PY, '-c', PUBLISHER, str(len(RECORDERS)), str(N_BURST), go], d / 'publisher.log')
+        # the burst starts once every recorder reports both streams matched (its own log)
+        for name in RECORDERS:
+            for topic in ('/road/profile', '/ride/state'):
+                assert recs[name].wait_for(f'{topic}: 1 publisher(s) matched', 30), recs[name].output()
+        go.write_text('go')
+        assert pub.wait_for('PAUSE', 60), pub.output()
+        time.sleep(0.5)
+        for name, (sig, when, _) in RECORDERS.items():
+            if when == 'pause':
+                signalled[name] = time.monotonic()
+                recs[name].send(sig)
+        assert pub.wait_for('RESUME', 10), pub.output()
+        time.sleep(1.0)
+        for name, (sig, when, _) in RECORDERS.items():
+            if when == 'stream':
+                signalled[name] = time.monotonic()
+                recs[name].send(sig)
+        rcs = {name: p.wait(15) for name, p in recs.items()}
+        pub_out = pub.output()
+    finally:
+        for p in recs.values():
+            p.stop(signal.SIGKILL, 1)
+        if pub is not None:
+            pub.stop(signal.SIGINT, 5)
+    return d, rcs, signalled, pub_out.splitlines(), {n: p.output() for n, p in recs.items()}
+
+
+def _sequences(bag):
+    with BagReader(bag) as b:
+        road = [int(m.distance) for _, m in b.read('/road/profile')]
+        state = [int(m.t_z) for _, m in b.read('/ride/state')]
+    return road, state
+
+
+@pytest.mark.parametrize('name', [n for n, v in RECORDERS.items() if v[1] == 'pause'])
+def test_signal_while_idle_keeps_everything(recordings, name):
+    d, rcs, signalled, pub_lines, logs = recordings
+    assert rcs[name] == 0, logs[name]
+    sig = RECORDERS[name][0]
+    assert f'signal {signal.Signals(sig).name}' in logs[name]
+    sent = int(next(x for x in pub_lines if x.startswith('PAUSE')).split()[1])
+    assert sent == N_BURST
+    road, state = _sequences(d / name)
+    assert road == list(range(sent)) and state == list(range(sent))      # all of it, in order
+    assert verify_bag(d / name) == {'/road/profile': sent, '/ride/state': sent}
+
+
+def test_signal_mid_stream_keeps_an_unbroken_prefix(recordings, capsys):
+    d, rcs, signalled, pub_lines, logs = recordings
+    for name in ('int_stream', 'term_stream'):
+        assert rcs[name] == 0, logs[name]
+        road, state = _sequences(d / name)
+        floor = _sent_before(pub_lines, signalled[name] - 0.05)
+        with capsys.disabled():
+            print(f'\n{name}: sent by the signal >= {_sent_before(pub_lines, signalled[name])} per topic '
+                  f'(>= {floor} 50 ms before); in the bag {len(road)} + {len(state)}, no hole')
+        assert floor > N_BURST + 500                                          # ~1 s into the stream
+        for seq in (road, state):
+            assert seq == list(range(len(seq))), name                         # no hole, no reordering
+            assert len(seq) >= floor, (name, len(seq), floor)
+
+
+def test_record_all_topics_with_a_duration_limit(recordings):
+    d, rcs, signalled, pub_lines, logs = recordings
+    assert rcs['all'] == 0 and 'duration 4 s reached' in logs['all'], logs['all']
+    with BagReader(d / 'all') as b:
+        names = set(b.topic_names())
+    assert {'/road/profile', '/ride/state'} <= names
+    road, state = _sequences(d / 'all')
+    # subscribed once discovery showed the topic: an unbroken run from there on
+    assert len(road) > 100 and road == list(range(road[0], road[0] + len(road)))
+
+
+def test_independent_readers_confirm_the_signalled_bags(recordings):
+    from mcap.reader import make_reader
+    d, *_ = recordings
+    # mcap: finished files with a summary; the split one has several files, all listed
+    meta = yaml.safe_load((d / 'int_stream' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    files = meta['relative_file_paths']
+    assert len(files) >= 3 and meta['version'] == 9
+    total = 0
+    for f in files:
+        with open(d / 'int_stream' / f, 'rb') as fh:
+            s = make_reader(fh).get_summary()
+            total += s.statistics.message_count
+            assert {sc.name for sc in s.schemas.values()} == {'ros2_tire_ride_msgs/msg/RoadProfile',
+                                                             'ros2_tire_ride_msgs/msg/RideState'}
+    assert total == meta['message_count'] == sum(len(x) for x in _sequences(d / 'int_stream'))
+    # sqlite3, Humble mode: metadata version 8, definitions in the database, counts
+    meta = yaml.safe_load((d / 'term_pause' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 8 and meta['ros_distro'] == 'humble'
+    assert isinstance(meta['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles'], str)
+    db = sqlite3.connect(d / 'term_pause' / meta['relative_file_paths'][0])
+    counts = dict(db.execute('SELECT topics.name, COUNT(*) FROM messages JOIN topics ON topics.id = topic_id '
+                             'GROUP BY topics.name'))
+    defs = {t for (t,) in db.execute('SELECT topic_type FROM message_definitions')}
+    db.close()
+    assert counts == {'/road/profile': N_BURST, '/ride/state': N_BURST}
+    assert defs == {'ros2_tire_ride_msgs/msg/RoadProfile', 'ros2_tire_ride_msgs/msg/RideState'}
+    r = subprocess.run(ride_bag_cmd('info', str(d / 'term_pause')), capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0 and 'Count:     1500' in r.stdout and 'sqlite3' in r.stdout

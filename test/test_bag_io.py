@@ -1,0 +1,669 @@
+"""Bag writing and reading without ROS running: formats, independent readers, errors, analyze, simulate.
+
+Independent checks: the ``mcap`` library and ``sqlite3`` read the files
+(schemas, counts, definitions) and rclpy's own deserializer decodes the
+payloads; the RIHS01 hashes are compared with the ones rosidl generated at
+build time (share/ros2_tire_ride_msgs/msg/*.json); ``bag analyze`` against
+numpy/scipy computed directly on the samples; ``bag simulate`` against the
+block-lifted batch recursion of DiscreteModalModel.simulate driven by a
+scipy CubicHermiteSpline of the road (a second implementation of the same
+exact discretization).
+"""
+import json
+import math
+import shutil
+import sqlite3
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.interpolate
+import scipy.signal
+import yaml
+
+from ros2_tire_ride.bag.errors import BagError
+from ros2_tire_ride.bag.reader import BagReader, bag_info, stamp_ns
+from ros2_tire_ride.bag.typestore import (ACCEL_TYPE, ROAD_TYPE, STATE_TYPE, STATS_TYPE, SUITE_TOPICS, WRENCH_TYPE,
+                                          msg_defs_dir, suite_typestore)
+from ros2_tire_ride.bag.writer import BagWriter, default_qos
+from ros2_tire_ride.model.parameters import load_parameter_file
+
+from test_bag_support import CONFIG, ROOT, run_cli, run_main, write_road_bag
+
+VALUES = load_parameter_file(CONFIG)
+TS = suite_typestore()
+T = TS.types
+
+
+def _time(ns):
+    return T['builtin_interfaces/msg/Time'](sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
+
+
+def _header(ns, frame='base_link'):
+    return T['std_msgs/msg/Header'](stamp=_time(ns), frame_id=frame)
+
+
+def ride_state(ns, k, **kw):
+    f = dict(speed=19.2, omega_bar=60.0, z_s=1e-3 * k, z_s_rate=0.1, hub_height=2e-3, tire_deflection=-1e-3,
+             x_u=1e-6, t_z=100.0 + k, t_x=-20.0, a_s=0.5)
+    f.update(kw)
+    return T[STATE_TYPE](header=_header(ns), **f)
+
+
+# ---------------------------------------------------------------- names and types
+
+def test_topic_names_and_types_agree_with_the_nodes():
+    from geometry_msgs.msg import AccelStamped, WrenchStamped
+    from ros2_tire_ride.nodes import common
+    from ros2_tire_ride_msgs.msg import RideState, RideStatistics, RoadProfile, Spectrum
+
+    def typename(cls):
+        mod = cls.__module__.split('.')
+        return f'{mod[0]}/{mod[1]}/{cls.__name__}'
+    assert SUITE_TOPICS[common.ROAD_TOPIC] == typename(RoadProfile)
+    assert SUITE_TOPICS[common.FORCE_TOPIC] == typename(WrenchStamped)
+    assert SUITE_TOPICS[common.ACCEL_TOPIC] == typename(AccelStamped)
+    assert SUITE_TOPICS[common.STATE_TOPIC] == typename(RideState)
+    assert SUITE_TOPICS[common.STATS_TOPIC] == typename(RideStatistics)
+    assert SUITE_TOPICS[common.SPECTRUM_TOPIC] == typename(Spectrum)
+    # every topic the nodes name is recorded by default
+    assert {v for k, v in vars(common).items() if k.endswith('_TOPIC')} <= set(SUITE_TOPICS)
+    assert msg_defs_dir() == ROOT / 'msg_defs' / 'msg'
+
+
+def test_msg_defs_fall_back_to_the_installed_share(monkeypatch, tmp_path):
+    """Outside the source tree the definitions come from share/ros2_tire_ride_msgs/msg."""
+    from ros2_tire_ride.bag import typestore
+    monkeypatch.setattr(typestore, '__file__', str(tmp_path / 'a' / 'b' / 'typestore.py'))
+    d = typestore.msg_defs_dir()
+    assert d == Path(sys.prefix) / 'share' / 'ros2_tire_ride_msgs' / 'msg'
+    for f in (ROOT / 'msg_defs' / 'msg').glob('*.msg'):
+        if (d / f.name).exists():
+            assert _msg_lines((d / f.name).read_text()) == _msg_lines(f.read_text())
+
+
+def test_typestore_hashes_match_the_rosidl_build():
+    """RIHS01 of the parsed msg_defs == the hashes rosidl generated for the installed package."""
+    share = Path(sys.prefix) / 'share' / 'ros2_tire_ride_msgs' / 'msg'
+    for js in sorted(share.glob('*.json')):
+        doc = json.loads(js.read_text())
+        want = {h['type_name']: h['hash_string'] for h in doc['type_hashes']}
+        name = f'ros2_tire_ride_msgs/msg/{js.stem}'
+        assert TS.hash_rihs01(name) == want[name]
+
+
+# ---------------------------------------------------------------- write / read
+
+def _write_sample_bag(path, storage='mcap', distro='kilted', n=300, **kw):
+    """Road, state and a report with known contents, written from rclpy-serialized bytes (as the recorder)."""
+    from rclpy.serialization import serialize_message
+    from ros2_tire_ride_msgs.msg import RideState, RideStatistics, RoadProfile
+
+    sent = {'/road/profile': [], '/ride/state': [], '/ride/statistics': []}
+    with BagWriter(path, storage=storage, distro=distro, **kw) as w:
+        c_road = w.add_connection('/road/profile', ROAD_TYPE, [default_qos(1000)])
+        c_state = w.add_connection('/ride/state', STATE_TYPE, [default_qos(1000)])
+        c_stats = w.add_connection('/ride/statistics', STATS_TYPE, [default_qos(10)])
+        for k in range(n):
+            ns = 1_000_000_000 + k * 5_000_000
+            r = RoadProfile()
+            r.header.stamp.sec, r.header.stamp.nanosec = divmod(ns, 10 ** 9)
+            r.header.frame_id = 'road'
+            r.distance, r.elevation, r.elevation_rate, r.speed = 0.096 * k, 1e-3 * math.sin(k), 0.01, 19.2
+            w.write(c_road, ns, bytes(serialize_message(r)))
+            sent['/road/profile'].append(r)
+            s = RideState()
+            s.header.stamp.sec, s.header.stamp.nanosec = divmod(ns, 10 ** 9)
+            s.header.frame_id = 'base_link'
+            s.speed, s.t_z, s.a_s, s.tire_deflection = 19.2, 100.0 + k, 0.01 * k, -1e-4 * k
+            w.write(c_state, ns, bytes(serialize_message(s)))
+            sent['/ride/state'].append(s)
+            if k % 100 == 99:
+                st = RideStatistics()
+                st.header.stamp.sec, st.header.stamp.nanosec = divmod(ns, 10 ** 9)
+                st.window_length, st.sample_count, st.averaging = 5.0, k + 1, 'sliding'
+                st.signal_names, st.units = ['T_z', 'a_s'], ['N', 'm/s^2']
+                st.mean_squares, st.rms = [1.5, 2.5], [math.sqrt(1.5), math.sqrt(2.5)]
+                w.write(c_stats, ns, bytes(serialize_message(st)))
+                sent['/ride/statistics'].append(st)
+    return sent
+
+
+def _ros_equal(a, b):
+    """Field-wise equality of two rclpy messages (the bytes may differ in CDR padding)."""
+    return a == b
+
+
+@pytest.mark.parametrize('storage,distro,version', [('mcap', 'kilted', 9), ('sqlite3', 'kilted', 9),
+                                                    ('mcap', 'humble', 8), ('sqlite3', 'humble', 8)])
+def test_round_trip_and_metadata_versions(tmp_path, storage, distro, version):
+    from rclpy.serialization import deserialize_message
+    from ros2_tire_ride_msgs.msg import RideState, RideStatistics, RoadProfile
+    bag = tmp_path / 'b'
+    sent = _write_sample_bag(bag, storage, distro)
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == version and meta['storage_identifier'] == storage
+    assert meta['ros_distro'] == distro
+    assert meta['relative_file_paths'] == [f'b_0.{"mcap" if storage == "mcap" else "db3"}']
+    qos = meta['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles']
+    if version == 9:
+        # v9: a YAML list with enum names (Jazzy, Kilted)
+        assert isinstance(qos, list) and qos[0]['reliability'] == 'reliable' and qos[0]['depth'] == 1000
+    else:
+        # v8 (Humble can parse it): a YAML string with enum values
+        assert isinstance(qos, str) and yaml.safe_load(qos)[0]['reliability'] == 1
+    assert {t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']} == \
+        {k: len(v) for k, v in sent.items()}
+    classes = {'/road/profile': RoadProfile, '/ride/state': RideState, '/ride/statistics': RideStatistics}
+    with BagReader(bag) as b:
+        assert b.version == version and b.storage_id == storage
+        got = {k: [] for k in sent}
+        for topic, typ, t_ns, raw in b.messages():
+            got[topic].append((t_ns, raw, b.decode(raw, typ, topic)))
+    for topic, msgs in sent.items():
+        assert len(got[topic]) == len(msgs)
+        for m, (t_ns, raw, dec) in zip(msgs, got[topic]):
+            assert t_ns == stamp_ns(m.header.stamp)
+            assert _ros_equal(deserialize_message(raw, classes[topic]), m)       # rclpy reads the stored bytes
+            assert dec.header.stamp.sec == m.header.stamp.sec and dec.header.frame_id == m.header.frame_id
+    st = got['/ride/statistics'][-1][2]
+    assert list(st.signal_names) == ['T_z', 'a_s'] and list(st.mean_squares) == [1.5, 2.5]
+
+
+def _msg_lines(text):
+    """Field lines of a .msg text (no comments, no blank lines, single spaces)."""
+    out = []
+    for line in text.splitlines():
+        line = line.split('#', 1)[0].strip()
+        if line:
+            out.append(' '.join(line.split()))
+    return out
+
+
+def test_mcap_library_confirms_the_bag(tmp_path):
+    """The mcap library (independent reader): schemas with the definitions, channels, counts, payloads."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    from ros2_tire_ride_msgs.msg import RideState, RoadProfile
+    bag = tmp_path / 'm'
+    sent = _write_sample_bag(bag, 'mcap')
+    with open(bag / 'm_0.mcap', 'rb') as f:
+        r = make_reader(f)
+        assert r.get_header().profile == 'ros2'
+        s = r.get_summary()
+        schemas = {sc.name: sc for sc in s.schemas.values()}
+        for name in ('RoadProfile', 'RideState', 'RideStatistics'):
+            sc = schemas[f'ros2_tire_ride_msgs/msg/{name}']
+            assert sc.encoding == 'ros2msg'
+            text = sc.data.decode()
+            # the custom definition itself, then the nested ones (std_msgs/Header, builtin_interfaces/Time)
+            first = text.split('=' * 80)[0]
+            assert _msg_lines(first) == _msg_lines((msg_defs_dir() / f'{name}.msg').read_text())
+            assert 'MSG: std_msgs/Header' in text and 'MSG: builtin_interfaces/Time' in text
+        channels = {c.topic: c for c in s.channels.values()}
+        assert set(channels) == set(sent)
+        assert all(c.message_encoding == 'cdr' for c in channels.values())
+        counts = s.statistics.channel_message_counts
+        assert {c.topic: counts[cid] for cid, c in s.channels.items()} == {k: len(v) for k, v in sent.items()}
+        got = {'/road/profile': [], '/ride/state': []}
+        for _sc, ch, msg in r.iter_messages(topics=list(got)):
+            cls = RoadProfile if ch.topic == '/road/profile' else RideState
+            got[ch.topic].append((msg.log_time, deserialize_message(msg.data, cls)))
+    for topic, msgs in got.items():
+        assert [m for _, m in msgs] == sent[topic]
+        assert [t for t, _ in msgs] == [stamp_ns(m.header.stamp) for m in sent[topic]]
+
+
+def test_sqlite3_confirms_the_bag(tmp_path):
+    from rclpy.serialization import deserialize_message
+    from ros2_tire_ride_msgs.msg import RideState
+    bag = tmp_path / 's'
+    sent = _write_sample_bag(bag, 'sqlite3')
+    db = sqlite3.connect(bag / 's_0.db3')
+    topics = {name: (tid, typ, h) for tid, name, typ, h in
+              db.execute('SELECT id, name, type, type_description_hash FROM topics')}
+    assert set(topics) == set(sent)
+    for name, msgs in sent.items():
+        (n,) = db.execute('SELECT COUNT(*) FROM messages WHERE topic_id = ?', (topics[name][0],)).fetchone()
+        assert n == len(msgs)
+        assert topics[name][2] == TS.hash_rihs01(topics[name][1])
+    defs = {t: (enc, text) for t, enc, text in
+            db.execute('SELECT topic_type, encoding, encoded_message_definition FROM message_definitions')}
+    enc, text = defs[STATE_TYPE]
+    assert enc == 'ros2msg'
+    assert _msg_lines(text.split('=' * 80)[0]) == _msg_lines((msg_defs_dir() / 'RideState.msg').read_text())
+    rows = db.execute('SELECT timestamp, data FROM messages WHERE topic_id = ? ORDER BY id',
+                      (topics['/ride/state'][0],)).fetchall()
+    assert [deserialize_message(bytes(d), RideState) for _, d in rows] == sent['/ride/state']
+    db.close()
+
+
+def test_split_by_size_and_by_duration(tmp_path):
+    from mcap.reader import make_reader
+    bag = tmp_path / 'split'
+    sent = _write_sample_bag(bag, 'mcap', n=2000, max_bag_size=60_000)
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    files = meta['relative_file_paths']
+    assert len(files) >= 3 and files == [f'split_{i}.mcap' for i in range(len(files))]
+    assert sum(f['message_count'] for f in meta['files']) == meta['message_count'] == sum(map(len, sent.values()))
+    for f in files:
+        assert (bag / f).stat().st_size < 60_000 + 2 ** 20 + 50_000     # split once past the limit
+        with open(bag / f, 'rb') as fh:
+            assert make_reader(fh).get_summary().statistics.message_count > 0
+    with BagReader(bag) as b:
+        stamps = [t for _, _, t, _ in b.messages(['/ride/state'])]
+    assert stamps == [stamp_ns(m.header.stamp) for m in sent['/ride/state']]
+
+    bag = tmp_path / 'dur'
+    _write_sample_bag(bag, 'sqlite3', n=1000, max_bag_duration=1.0)       # 5 s of messages
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert len(meta['relative_file_paths']) == 5
+    assert all(f['duration']['nanoseconds'] < 1_000_000_000 for f in meta['files'])
+    assert bag_info(bag)['message_count'] == 2 * 1000 + 10
+
+
+def test_finished_split_files_survive_an_unfinished_one(tmp_path):
+    """After a split, metadata.yaml lists the finished files: readable even if the writer never closes."""
+    bag = tmp_path / 'crash'
+    w = BagWriter(bag, storage='mcap')
+    w.open()
+    c = w.add_connection('/ride/state', STATE_TYPE)
+    for k in range(50):
+        w.write(c, k, bytes(TS.serialize_cdr(ride_state(k, k), STATE_TYPE)))
+    w.split()
+    for k in range(50, 80):
+        w.write(c, k, bytes(TS.serialize_cdr(ride_state(k, k), STATE_TYPE)))
+    # "killed" here: the second file is unfinished
+    with BagReader(bag) as b:
+        assert [m.t_z for _, m in b.read('/ride/state')] == [100.0 + k for k in range(50)]
+    w.abort()
+
+
+# ---------------------------------------------------------------- bags of rosbag2 itself (versions 5-9)
+
+def _as_version(src: Path, dst: Path, version: int):
+    """Rewrite metadata.yaml into the layout rosbag2 wrote at ``version`` (keys it did not have removed)."""
+    shutil.copytree(src, dst)
+    for f in dst.iterdir():
+        if f.name.startswith(src.name):
+            f.rename(dst / f.name.replace(src.name, dst.name))
+    doc = yaml.safe_load((dst / 'metadata.yaml').read_text())
+    info = doc['rosbag2_bagfile_information']
+    info['version'] = version
+    info['relative_file_paths'] = [p.replace(src.name, dst.name) for p in info['relative_file_paths']]
+    for f in info['files']:
+        f['path'] = f['path'].replace(src.name, dst.name)
+    for t in info['topics_with_message_count']:
+        q = t['topic_metadata']['offered_qos_profiles']
+        if version < 9 and not isinstance(q, str):
+            # before 9: the profiles as a YAML string with enum values
+            from rosbags.rosbag2.metadata import dump_qos_v8, parse_qos
+            t['topic_metadata']['offered_qos_profiles'] = dump_qos_v8(parse_qos(q))
+        if version < 7:
+            t['topic_metadata'].pop('type_description_hash', None)
+    if version < 8:
+        info.pop('ros_distro', None)
+    if version < 6:
+        info.pop('custom_data', None)
+    (dst / 'metadata.yaml').write_text(yaml.safe_dump(doc))
+
+
+def _humble_sqlite_bag(path: Path, topics):
+    """A bag as rosbag2 Humble writes it: sqlite3 without message definitions, metadata version 5."""
+    path.mkdir()
+    db = sqlite3.connect(path / f'{path.name}_0.db3')
+    db.executescript('''
+        CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL);
+        INSERT INTO schema VALUES (3, 'humble');
+        CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL,
+                            serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);
+        CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, timestamp INTEGER NOT NULL,
+                              data BLOB NOT NULL);
+        CREATE INDEX timestamp_idx ON messages (timestamp ASC);''')
+    entries, total, t_min, t_max = [], 0, None, None
+    for i, (name, typ, msgs) in enumerate(topics, 1):
+        db.execute('INSERT INTO topics VALUES (?, ?, ?, ?, ?)', (i, name, typ, 'cdr', ''))
+        for t_ns, data in msgs:
+            db.execute('INSERT INTO messages (topic_id, timestamp, data) VALUES (?, ?, ?)', (i, t_ns, data))
+            t_min = t_ns if t_min is None else min(t_min, t_ns)
+            t_max = t_ns if t_max is None else max(t_max, t_ns)
+        total += len(msgs)
+        entries.append({'topic_metadata': {'name': name, 'type': typ, 'serialization_format': 'cdr',
+                                           'offered_qos_profiles': ''}, 'message_count': len(msgs)})
+    db.commit()
+    db.close()
+    meta = {'rosbag2_bagfile_information': {
+        'version': 5, 'storage_identifier': 'sqlite3', 'relative_file_paths': [f'{path.name}_0.db3'],
+        'duration': {'nanoseconds': t_max - t_min}, 'starting_time': {'nanoseconds_since_epoch': t_min},
+        'message_count': total, 'topics_with_message_count': entries, 'compression_format': '',
+        'compression_mode': '',
+        'files': [{'path': f'{path.name}_0.db3', 'starting_time': {'nanoseconds_since_epoch': t_min},
+                   'duration': {'nanoseconds': t_max - t_min}, 'message_count': total}]}}
+    (path / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    return path
+
+
+@pytest.mark.parametrize('version', [5, 6, 7, 8, 9])
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_reads_rosbag2_metadata_versions_5_to_9(tmp_path, version, storage):
+    src = tmp_path / 'src'
+    sent = _write_sample_bag(src, storage, n=50)
+    dst = tmp_path / f'v{version}'
+    _as_version(src, dst, version)
+    with BagReader(dst) as b:
+        assert b.version == version
+        assert [m.t_z for _, m in b.read('/ride/state')] == [m.t_z for m in sent['/ride/state']]
+
+
+def test_custom_types_resolved_from_msg_defs_when_the_bag_has_no_definitions(tmp_path):
+    states = [(1_000_000_000 + k * 5_000_000, bytes(TS.serialize_cdr(ride_state(1_000_000_000 + k * 5_000_000, k),
+                                                                      STATE_TYPE))) for k in range(40)]
+    bag = _humble_sqlite_bag(tmp_path / 'humble', [('/ride/state', STATE_TYPE, states)])
+    with BagReader(bag) as b:
+        assert b.version == 5
+        (top,) = b.topics()
+        assert not top.has_definition and top.known_type
+        assert [m.t_z for _, m in b.read('/ride/state')] == [100.0 + k for k in range(40)]
+    r = run_main('analyze', str(bag), '--window', '0.1', '--no-predict', '--json')
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)['window_samples'] == 20
+
+
+# ---------------------------------------------------------------- errors: file and problem, exit 2, no traceback
+
+def _fails(r, *needles):
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert 'Traceback' not in r.stderr and 'Traceback' not in r.stdout, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    for n in needles:
+        assert n in r.stderr, (n, r.stderr)
+
+
+@pytest.fixture(scope='module')
+def good_bag(tmp_path_factory):
+    d = tmp_path_factory.mktemp('good')
+    _write_sample_bag(d / 'good', 'mcap', n=2000)
+    return d / 'good'
+
+
+def test_truncated_and_corrupt_storage_files(tmp_path, good_bag):
+    trunc = tmp_path / 'trunc'
+    shutil.copytree(good_bag, trunc)
+    f = trunc / 'good_0.mcap'
+    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    _fails(run_cli('info', str(trunc)), str(f), 'truncated or corrupt')             # the real console script
+    _fails(run_main('analyze', str(trunc), tire_ride=True), str(f), 'truncated or corrupt')
+
+    # bytes overwritten inside a chunk: rosbags writes no chunk CRC, so the record structure breaks
+    bad = tmp_path / 'bad'
+    shutil.copytree(good_bag, bad)
+    f = bad / 'good_0.mcap'
+    data = bytearray(f.read_bytes())
+    data[5000:9000] = bytes(range(256)) * 15 + bytes(160)
+    f.write_bytes(bytes(data))
+    _fails(run_main('info', str(bad), '--verify'), str(f), 'corrupt')
+    _fails(run_cli('analyze', str(bad), '--no-predict', tire_ride=True), str(f), 'corrupt')
+
+    empty = tmp_path / 'empty'
+    shutil.copytree(good_bag, empty)
+    (empty / 'good_0.mcap').write_bytes(b'')
+    _fails(run_main('info', str(empty)), 'good_0.mcap', 'empty')
+
+    db = tmp_path / 'db'
+    _write_sample_bag(db, 'sqlite3', n=100)
+    (db / 'db_0.db3').write_bytes(b'not a database at all' * 100)
+    _fails(run_main('info', str(db)), 'db_0.db3', 'sqlite3')
+
+
+def test_missing_or_broken_metadata(tmp_path, good_bag):
+    nometa = tmp_path / 'nometa'
+    shutil.copytree(good_bag, nometa)
+    (nometa / 'metadata.yaml').unlink()
+    _fails(run_cli('info', str(nometa)), str(nometa / 'metadata.yaml'), 'missing', 'good_0.mcap')
+    _fails(run_main('simulate', str(nometa), '--params', str(CONFIG), '--out', str(tmp_path / 'o')),
+           'metadata.yaml', 'missing')
+    assert not (tmp_path / 'o').exists()
+    # a bare storage file needs no metadata
+    r = run_main('info', str(nometa / 'good_0.mcap'), '--json')
+    assert r.returncode == 0 and json.loads(r.stdout)['message_count'] == 2 * 2000 + 20
+
+    broken = tmp_path / 'broken'
+    shutil.copytree(good_bag, broken)
+    (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed\n')
+    _fails(run_main('info', str(broken)), 'metadata.yaml', 'not valid YAML')
+    (broken / 'metadata.yaml').write_text('something: else\n')
+    _fails(run_main('info', str(broken)), 'metadata.yaml', 'rosbag2_bagfile_information')
+
+    lost = tmp_path / 'lost'
+    shutil.copytree(good_bag, lost)
+    (lost / 'good_0.mcap').rename(lost / 'elsewhere.mcap')
+    _fails(run_main('info', str(lost)), str(lost / 'good_0.mcap'), 'missing')
+
+    _fails(run_main('info', str(tmp_path / 'nowhere')), 'nowhere', 'no such bag')
+    _fails(run_main('info', str(CONFIG)), 'ride.yaml', 'unrecognized storage file')
+
+
+def test_unknown_type_and_wrong_topics(tmp_path, good_bag):
+    data = [(k, b'\x00\x01\x00\x00' + bytes(12)) for k in range(5)]
+    bag = _humble_sqlite_bag(tmp_path / 'unknown', [('/ride/state', 'foo_msgs/msg/Bar', data)])
+    r = run_main('info', str(bag))
+    assert r.returncode == 0 and 'foo_msgs/msg/Bar' in r.stdout and 'Definition: missing' in r.stdout
+    _fails(run_main('info', str(bag), '--verify'), str(bag), 'foo_msgs/msg/Bar is unknown')
+    _fails(run_main('analyze', str(bag), tire_ride=True), str(bag), 'foo_msgs/msg/Bar', 'unknown')
+    _fails(run_cli('play', str(bag), '--topics', '/ride/state'), str(bag), 'foo_msgs/msg/Bar')
+    # wrong inputs for the tools
+    _fails(run_main('simulate', str(good_bag), '--params', str(CONFIG), '--out', str(good_bag)), 'exists already')
+    _fails(run_main('analyze', str(good_bag), '--topic', '/road/profile', tire_ride=True),
+           'type ros2_tire_ride_msgs/msg/RoadProfile, not ros2_tire_ride_msgs/msg/RideState')
+    _fails(run_main('analyze', str(good_bag), '--window', '-1', tire_ride=True), 'spectral.window')
+    _fails(run_main('analyze', str(good_bag), '--end', '0.5'), 'no /ride/state sample')
+    _fails(run_main('simulate', str(good_bag), '--out', str(tmp_path / 'x')), '--params FILE is required')
+    states = tmp_path / 'states'
+    with BagWriter(states) as w:
+        c = w.add_connection('/ride/state', STATE_TYPE)
+        w.write(c, 1, bytes(TS.serialize_cdr(ride_state(1, 0), STATE_TYPE)))
+    _fails(run_main('simulate', str(states), '--params', str(CONFIG), '--out', str(tmp_path / 'y'), tire_ride=True),
+           'no topic of type ros2_tire_ride_msgs/msg/RoadProfile')
+    assert not (tmp_path / 'y').exists()
+
+
+def test_writer_refuses_existing_directories_and_unknown_types(tmp_path):
+    with pytest.raises(BagError, match='exists already'):
+        BagWriter(tmp_path).open()
+    with BagWriter(tmp_path / 'w') as w:
+        with pytest.raises(BagError, match='foo_msgs/msg/Bar is unknown'):
+            w.add_connection('/x', 'foo_msgs/msg/Bar')
+    with pytest.raises(BagError, match='storage'):
+        BagWriter(tmp_path / 'v', storage='rosbag1')
+
+
+# ---------------------------------------------------------------- analyze
+
+FS = 200.0
+AMPL = {'t_z': 300.0, 't_x': 40.0, 'tire_deflection': 2e-3, 'x_u': 1e-5, 'z_s': 0.01, 'a_s': 1.5}
+FREQ = {'t_z': 12.0, 't_x': 31.0, 'tire_deflection': 7.0, 'x_u': 3.0, 'z_s': 1.5, 'a_s': 20.0}
+ORDER = ('t_z', 't_x', 'tire_deflection', 'x_u', 'z_s', 'a_s')      # T_z, T_x, Z_u, X_u, Z_s, a_s
+
+
+def _sine_bag(path, n=1300, bad=()):
+    """ride/state of sines; ``bad``: indices with a NaN, and one stamp sent twice (dropped as backwards)."""
+    Y = np.zeros((n, 6))
+    with BagWriter(path) as w:
+        c = w.add_connection('/ride/state', STATE_TYPE)
+        for k in range(n):
+            ns = 2_000_000_000 + k * 5_000_000
+            f = {key: AMPL[key] * math.sin(2 * math.pi * FREQ[key] * k / FS + 0.3) for key in ORDER}
+            Y[k] = [f[key] for key in ORDER]
+            if k in bad:
+                f['a_s'] = math.nan
+            w.write(c, ns, bytes(TS.serialize_cdr(ride_state(ns, k, **f), STATE_TYPE)))
+            if k == 500:      # a repeated stamp: the node drops it as backwards
+                w.write(c, ns, bytes(TS.serialize_cdr(ride_state(ns, k, **{**f, 't_z': 1e6}), STATE_TYPE)))
+    return Y
+
+
+def test_analyze_equals_direct_numpy_and_scipy(tmp_path):
+    from ros2_tire_ride.bag.analyze import analyze_bag
+    bag = tmp_path / 'sines'
+    Y = _sine_bag(bag, bad=(700,))
+    values = dict(VALUES, **{'spectral.window': 2.0, 'spectral.segment_length': 200})
+    a = analyze_bag(bag, values, predict=False)
+    assert a.n_window == 400 and a.sample_count == 400 and a.messages == 1301
+    assert a.counters == {'received': 1299, 'dropped_nonfinite': 1, 'dropped_backwards': 1, 'resets': 0}
+    last = Y[-400:]              # the NaN (k = 700) is far before the window
+    for j, key in enumerate(ORDER):
+        name = ('T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s')[j]
+        # whole periods in the 2 s window: A^2/2, and the direct mean of the squares
+        assert a.mean_squares[name] == pytest.approx(AMPL[key] ** 2 / 2, rel=1e-9)
+        assert a.mean_squares[name] == pytest.approx(np.mean(last[:, j] ** 2), rel=1e-12)
+        assert a.rms[name] == pytest.approx(math.sqrt(np.mean(last[:, j] ** 2)), rel=1e-12)
+        f, p = scipy.signal.welch(last[:, j], fs=FS, window='hann', nperseg=200, noverlap=100, detrend=False)
+        fa, pa, n_avg = a.spectra[name]
+        np.testing.assert_allclose(fa, f, rtol=0, atol=0)
+        np.testing.assert_allclose(pa, p, rtol=1e-12, atol=1e-300)
+        assert n_avg == 3 and fa[np.argmax(pa)] == pytest.approx(FREQ[key], abs=1.0)
+    assert a.t_last == pytest.approx(2.0 + 1299 * 0.005) and a.t_first == pytest.approx(2.0 + 900 * 0.005)
+    # --end: the state after the samples stamped up to 5.0 s (k <= 600), window [k 201 .. 600]
+    b = analyze_bag(bag, values, predict=False, end=5.0)
+    assert b.mean_squares['T_z'] == pytest.approx(np.mean(Y[201:601, 0] ** 2), rel=1e-12)
+
+
+def test_analyze_exponential_and_prediction_equal_the_node_functions(tmp_path):
+    from ros2_tire_ride.bag.analyze import analyze_bag
+    from ros2_tire_ride.nodes.spectral_analysis import prediction as node_prediction
+    bag = tmp_path / 'sines'
+    Y = _sine_bag(bag, n=600)
+    values = dict(VALUES, **{'spectral.window': 1.0, 'spectral.averaging': 'exponential'})
+    a = analyze_bag(bag, values, predict=True)
+    alpha = 1 - math.exp(-(1 / FS) / 1.0)
+    rows = [k for k in range(600)]          # the repeated stamp at k = 500 is dropped
+    m = Y[rows[0], 0] ** 2
+    for k in rows[1:]:
+        m += alpha * (Y[k, 0] ** 2 - m)
+    assert a.mean_squares['T_z'] == pytest.approx(m, rel=1e-12)
+    band, pred = node_prediction(values, 19.2)
+    assert a.band_hz == pytest.approx(band) and a.prediction == {s: pred[s] for s in a.prediction}
+    assert set(a.prediction) == {'T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s'}
+
+
+def test_analyze_cli_json_and_plot(tmp_path):
+    bag = tmp_path / 'sines'
+    _sine_bag(bag)
+    png = tmp_path / 'a.png'
+    r = run_main('analyze', str(bag), '--window', '2', '--plot', str(png), '--json', tire_ride=True)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d['sample_count'] == 400 and d['mean_squares']['T_z'] == pytest.approx(300.0 ** 2 / 2, rel=1e-9)
+    assert d['predicted_mean_squares']['a_s'] > 0
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and png.stat().st_size > 20_000
+    r = run_main('analyze', str(bag), '--window', '2')
+    assert r.returncode == 0 and 'T_z' in r.stdout and 'predicted MS' in r.stdout
+
+
+# ---------------------------------------------------------------- simulate
+
+def _batch_reference(road_bag, values, t_end_ns):
+    """Outputs by a second method: DiscreteModalModel.simulate (block-lifted) on a scipy Hermite road."""
+    from ros2_tire_ride.bag.simulate import model_from_values
+    with BagReader(road_bag) as b:
+        msgs = [m for _, m in b.read('/road/profile')]
+    t_ns = np.array([stamp_ns(m.header.stamp) for m in msgs])
+    t = (t_ns - t_ns[0]) * 1e-9
+    z = np.array([m.elevation for m in msgs])
+    zd = np.array([m.elevation_rate for m in msgs])
+    spline = scipy.interpolate.CubicHermiteSpline(t, z, zd)
+    h = 1.0 / values['model.integration_rate']
+    n = int(np.floor(t[-1] / h + 1e-9)) + 1
+    tk = np.arange(n) * h
+    u, ud = spline(tk), spline(tk, 1)
+    # u'' at a knot: the left-hand value (the segment that ends there), as the node's integrator uses it
+    seg = np.clip(np.searchsorted(t, tk, side='left') - 1, 0, len(t) - 2)
+    c = spline.c
+    dx = tk - t[seg]
+    udd = 6 * c[0, seg] * dx + 2 * c[1, seg]
+    udd[0] = 0.0                               # the start knot is the static equilibrium, no road acceleration
+    model = model_from_values(values, msgs[0].speed)
+    d = model.discretize(h)
+    m = model.modal
+    z0 = -m.beta * u[0] / m.lam                # static equilibrium: lam z + beta u = 0
+    y, _ = d.simulate(u, ud, udd, z0=z0)
+    dec = int(round(values['model.integration_rate'] / values['model.publish_rate']))
+    keep = np.arange(0, n, dec)
+    return t_ns[0] + np.round(tk[keep] * 1e9).astype(np.int64), y[keep], d.names
+
+
+def test_simulate_equals_a_second_discretization_and_writes_the_node_topics(tmp_path):
+    from ros2_tire_ride.bag.simulate import simulate_bag
+    road = write_road_bag(tmp_path / 'road', seconds=3.0)
+    out = tmp_path / 'out'
+    res = simulate_bag(road, VALUES, out, frame_id='base_link', contact_frame_id='tire_contact')
+    assert res.samples == 3000 and res.outputs == 600 and res.swaps == 0
+    with BagReader(out) as b:
+        assert {t.name: t.type for t in b.topics()} == {'/ride/contact_force': WRENCH_TYPE,
+                                                         '/ride/body_acceleration': ACCEL_TYPE,
+                                                         '/ride/state': STATE_TYPE}
+        w = b.read('/ride/contact_force')
+        a = b.read('/ride/body_acceleration')
+        s = b.read('/ride/state')
+    stamps = np.array([stamp_ns(m.header.stamp) for _, m in s])
+    assert [t for t, _ in s] == list(stamps)                          # bag time = header stamp
+    np.testing.assert_array_equal(np.diff(stamps), 5_000_000)         # 200 Hz grid from the first road stamp
+    assert stamps[0] == 1_000_000_000
+    for (_, wm), (_, am), (_, sm) in zip(w, a, s):
+        assert wm.header.stamp == sm.header.stamp == am.header.stamp
+        assert wm.header.frame_id == 'tire_contact' and am.header.frame_id == sm.header.frame_id == 'base_link'
+        assert wm.wrench.force.z == sm.t_z and wm.wrench.force.x == sm.t_x and am.accel.linear.z == sm.a_s
+    assert all(m.speed == 19.2 and m.omega_bar == pytest.approx(60.0) for _, m in s)
+    ref_ns, Y, names = _batch_reference(road, VALUES, stamps[-1])
+    np.testing.assert_array_equal(ref_ns[:len(stamps)], stamps)
+    fields = {'T_z': 't_z', 'T_x': 't_x', 'Z_u': 'tire_deflection', 'X_u': 'x_u', 'Z_s': 'z_s',
+              'Z_s_rate': 'z_s_rate', 'a_s': 'a_s', 'hub': 'hub_height'}
+    for name, field in fields.items():
+        got = np.array([getattr(m, field) for _, m in s])
+        ref = Y[:len(got), names.index(name)]
+        scale = np.sqrt(np.mean(ref ** 2))
+        # same exact discretization, different arithmetic order (block-lifted lfilter vs step recursion):
+        # rounding only, 1e-9 of the signal's RMS leaves 5 orders of margin over what is observed
+        assert np.max(np.abs(got - ref)) < 1e-9 * scale, name
+
+
+def test_simulate_what_if_speed_changes_and_refused_speeds(tmp_path):
+    from ros2_tire_ride.bag.simulate import simulate_bag
+    from ros2_tire_ride.model.parameters import hybrid_from_flat
+    speeds = lambda t: 19.2 if t < 1.0 else (25.6 if t < 2.0 else 900.0)     # noqa: E731 - 900 m/s: refused
+    road = write_road_bag(tmp_path / 'road', seconds=2.5, speeds=speeds)
+    res = simulate_bag(road, VALUES, tmp_path / 'out')
+    assert res.swaps == 1 and res.refused_speeds == 500 and res.speeds == [19.2, 25.6]
+    with BagReader(tmp_path / 'out') as b:
+        s = [m for _, m in b.read('/ride/state')]
+    a = VALUES['tire.a']
+    assert {round(m.omega_bar * a, 9) for m in s} == {19.2, 25.6}     # the model at 25.6 keeps running at 900
+    assert s[-1].speed == 900.0
+    # the stiffer what-if suspension: same road, other outputs
+    stiff = dict(VALUES, **{'vehicle.k': 2 * VALUES['vehicle.k']})
+    hybrid_from_flat(stiff)
+    road2 = write_road_bag(tmp_path / 'road2', seconds=2.0)
+    simulate_bag(road2, VALUES, tmp_path / 'soft')
+    simulate_bag(road2, stiff, tmp_path / 'stiff')
+    with BagReader(tmp_path / 'soft') as b1, BagReader(tmp_path / 'stiff') as b2:
+        soft = np.array([m.z_s - m.hub_height for _, m in b1.read('/ride/state')])
+        hard = np.array([m.z_s - m.hub_height for _, m in b2.read('/ride/state')])
+    # same static equilibrium start, different dynamics
+    assert soft[0] == pytest.approx(hard[0], abs=1e-12) and np.max(np.abs(soft - hard)) > 1e-4
+
+
+def test_simulate_cli_and_info(tmp_path):
+    road = write_road_bag(tmp_path / 'road', seconds=1.0, storage='sqlite3', distro='humble')
+    r = run_cli('simulate', str(road), '--params', str(CONFIG), '--out', str(tmp_path / 'o'), '-s', 'sqlite3',
+                '--json', tire_ride=True)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d['samples'] == 1000 and d['outputs'] == 200 and d['real_time_factor'] > 1
+    info = bag_info(tmp_path / 'o')
+    assert info['storage'] == 'sqlite3' and info['message_count'] == 600 and info['version'] == 9
+    assert bag_info(road)['version'] == 8
+    r = run_main('info', str(tmp_path / 'o'))
+    assert r.returncode == 0 and '/ride/state' in r.stdout and 'Count:      200' in r.stdout
+    r = run_cli('--help', tire_ride=True)
+    assert r.returncode == 0 and 'info' in r.stdout and 'simulate' in r.stdout
