@@ -61,6 +61,9 @@ class Suite:
 
     def __init__(self, params_file, clock_rate=3.0, extra=None, env=None, log_dir=None,
                  graph_node=None, wait_for=(('road/profile', 1), ('ride/state', 1)), timeout=60.0):
+        n_road = dict(wait_for).get('road/profile', 0)
+        extra = {**(extra or {})}
+        extra['road_profile_publisher'] = {'wait_for_subscribers': n_road, **extra.get('road_profile_publisher', {})}
         self.cmds = node_commands(params_file, clock_rate, extra)
         self.graph_node, self.wait_for, self.timeout = graph_node, tuple(wait_for), timeout
         self.env = ros_environment(env)

@@ -70,6 +70,10 @@ class RoadProfilePublisher(Node):
             'publish_period', TICK_S, ParameterDescriptor(
                 description='wall period of the publishing loop: samples due are sent in bursts this long '
                             '(smaller: lower latency, more CPU) [s]', read_only=True)).value
+        self.wait_for_subscribers = self.declare_parameter(
+            'wait_for_subscribers', 0, ParameterDescriptor(
+                description='hold the first sample (and /clock) until road/profile has this many '
+                            'matched subscriptions [-]', read_only=True)).value
         if not (isinstance(self.tick, float) and 1e-4 <= self.tick <= 0.1):
             raise ParameterError('publish_period', f'{self.tick!r} is outside the allowed range [0.0001, 0.1] s')
         self.road = None
@@ -127,6 +131,9 @@ class RoadProfilePublisher(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _tick(self):
+        if self.t_next is None and self.pub.get_subscription_count() < self.wait_for_subscribers:
+            self.wall_start = time.monotonic()     # the simulated clock starts with the drive
+            return
         now = self._now()
         rate = self.rate
         # sample k of the current grid is at origin + k / rate (integer ns, no drift)
