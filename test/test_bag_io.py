@@ -544,7 +544,7 @@ def test_analyze_exponential_and_prediction_equal_the_node_functions(tmp_path):
     assert a.mean_squares['T_z'] == pytest.approx(m, rel=1e-12)
     band, pred = node_prediction(values, 19.2)
     assert a.band_hz == pytest.approx(band) and a.prediction == {s: pred[s] for s in a.prediction}
-    assert set(a.prediction) == {'T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s'}
+    assert set(a.prediction) == {'T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s', 'a_w'}   # a_w: ISO 2631-1 Wk RMS
 
 
 def test_analyze_cli_json_and_plot(tmp_path):

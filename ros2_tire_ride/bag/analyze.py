@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.statistics import (SIGNAL_UNITS, SIGNALS, ExponentialMeanSquare, SlidingMeanSquare,
-                                predicted_mean_squares, prediction_band_hz, welch_psd)
+                                welch_psd)
 from .errors import BagError
 from .reader import BagReader, stamp_sec
 from .typestore import STATE_TOPIC, STATE_TYPE, STATS_TOPIC, STATS_TYPE
@@ -116,21 +116,9 @@ class OfflineSpectral:
 
 
 def prediction(values: dict, speed: float):
-    """(band_hz, {signal: predicted mean square}) as the spectral node computes it (its ``prediction``)."""
-    from ..model.hybrid import HybridModel
-    from ..model.parameters import hybrid_from_flat
-    from ..model.road import road_psd_from_model
-
-    model = HybridModel(hybrid_from_flat(values, speed=speed), int(values['model.harmonics']),
-                        float(values['model.max_frequency']))
-    band = prediction_band_hz(speed, float(values['road.n_min']), float(values['road.n_max']),
-                              float(values['model.integration_rate']))
-    if speed <= 0 or band[1] <= band[0]:
-        return band, {s: 0.0 for s in SIGNALS}
-    poles = model.modal.lam
-    ms = predicted_mean_squares(model.modal.frf, road_psd_from_model(values['road.model']), speed, band,
-                                poles=poles[np.abs(poles.imag) > 0])
-    return band, {s: float(ms[s]) for s in SIGNALS}
+    """(band_hz, {signal: predicted mean square, 'a_w': ...}): exactly the spectral node's prediction."""
+    from ..model.statistics import ride_prediction
+    return ride_prediction(values, speed)
 
 
 def load_ride_states(bag: BagReader, topic: str | None = None):

@@ -27,15 +27,9 @@ __all__ = ['MSG_PACKAGE', 'SUITE_TOPICS', 'STREAM_TOPICS', 'ROAD_TOPIC', 'FORCE_
 
 MSG_PACKAGE = 'ros2_tire_ride_msgs'
 
-# Topic names of ros2_tire_ride.nodes.common (kept here so the offline tools need no rclpy;
-# test_bag_io checks that they agree).  Relative names resolve in the node's namespace.
-ROAD_TOPIC = 'road/profile'
-FORCE_TOPIC = 'ride/contact_force'
-ACCEL_TOPIC = 'ride/body_acceleration'
-STATE_TOPIC = 'ride/state'
-STATS_TOPIC = 'ride/statistics'
-SPECTRUM_TOPIC = 'ride/spectrum'
-COMFORT_TOPIC = 'ride/comfort'
+# Topic names shared with the nodes (ros2_tire_ride.topics, no rclpy needed).
+from ..topics import (ACCEL_TOPIC, COMFORT_TOPIC, FORCE_TOPIC, ROAD_TOPIC, SPECTRUM_TOPIC,  # noqa: E402,F401
+                      STATE_TOPIC, STATS_TOPIC)
 
 ROAD_TYPE = f'{MSG_PACKAGE}/msg/RoadProfile'
 STATE_TYPE = f'{MSG_PACKAGE}/msg/RideState'

@@ -21,11 +21,14 @@ import numpy as np
 import scipy.signal
 
 __all__ = ['SlidingMeanSquare', 'ExponentialMeanSquare', 'welch_psd', 'predicted_mean_squares',
-           'relative_std_of_mean_square', 'SIGNALS', 'SIGNAL_UNITS', 'prediction_band_hz']
+           'relative_std_of_mean_square', 'SIGNALS', 'SIGNAL_UNITS', 'prediction_band_hz', 'ride_prediction',
+           'COMFORT_WEIGHTING']
 
 #: Signals analysed (thesis ch. 6 names) and their units.
 SIGNALS = ('T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s')
 SIGNAL_UNITS = {'T_z': 'N', 'T_x': 'N', 'Z_u': 'm', 'X_u': 'm', 'Z_s': 'm', 'a_s': 'm/s^2'}
+#: ISO 2631-1 weighting of the body acceleration (seated, vertical).
+COMFORT_WEIGHTING = 'Wk'
 
 
 class SlidingMeanSquare:
@@ -142,3 +145,35 @@ def relative_std_of_mean_square(psd: np.ndarray, df: float, duration: float) -> 
     psd = np.asarray(psd, float)
     be = (psd.sum() * df) ** 2 / max((psd ** 2).sum() * df, 1e-300)
     return 1.0 / math.sqrt(max(be * duration, 1e-300))
+
+
+def ride_prediction(values: dict, speed: float):
+    """(band_hz, {signal: predicted mean square, 'a_w': predicted Wk RMS}) for schema ``values`` at ``speed``.
+
+    What the spectral-analysis node (and ``tire-ride bag analyze``) publishes beside its
+    measurements.  Uses the truncated modal model's FRF, the one the hybrid-model node
+    integrates, over :func:`prediction_band_hz`; a_w (ISO 2631-1 Wk, m/s^2) over the
+    part of that band the published samples can hold.
+    """
+    from . import comfort
+    from .hybrid import HybridModel
+    from .parameters import hybrid_from_flat
+    from .road import road_psd_from_model
+    model = HybridModel(hybrid_from_flat(values, speed=speed), int(values['model.harmonics']),
+                        float(values['model.max_frequency']))
+    band = prediction_band_hz(speed, float(values['road.n_min']), float(values['road.n_max']),
+                              float(values['model.integration_rate']))
+    if speed <= 0 or band[1] <= band[0]:
+        return band, {**{s: 0.0 for s in SIGNALS}, 'a_w': 0.0}
+    poles = model.modal.lam
+    poles = poles[np.abs(poles.imag) > 0]
+    road = road_psd_from_model(values['road.model'])
+    ms = predicted_mean_squares(model.modal.frf, road, speed, band, poles=poles)
+    out = {s: float(ms[s]) for s in SIGNALS}
+    # ISO 2631-1 Wk-weighted body acceleration, over what the published samples can hold
+    band_w = (band[0], min(band[1], 0.5 * float(values['model.publish_rate'])))
+
+    def weighted(w):
+        return {'a_w': comfort.weight_frf(w / (2 * np.pi), model.modal.frf(w)['a_s'], COMFORT_WEIGHTING)}
+    out['a_w'] = float(np.sqrt(predicted_mean_squares(weighted, road, speed, band_w, poles=poles)['a_w']))
+    return band, out

@@ -21,14 +21,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..model.parameters import SPECS, ParameterError, validate_value
 
-# Topic names (relative, so namespaces and remapping work).
-ROAD_TOPIC = 'road/profile'
-FORCE_TOPIC = 'ride/contact_force'
-ACCEL_TOPIC = 'ride/body_acceleration'
-STATE_TOPIC = 'ride/state'
-STATS_TOPIC = 'ride/statistics'
-SPECTRUM_TOPIC = 'ride/spectrum'
-COMFORT_TOPIC = 'ride/comfort'
+from ..topics import (ACCEL_TOPIC, COMFORT_TOPIC, FORCE_TOPIC, ROAD_TOPIC, SPECTRUM_TOPIC,  # noqa: F401
+                      STATE_TOPIC, STATS_TOPIC)
 
 #: Reliable, keep-last 1000: road and ride streams must be lossless in faster-than-real-time bursts.
 STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,

@@ -31,11 +31,10 @@ from rclpy.node import Node
 from ros2_tire_ride_msgs.msg import RideComfort, RideState, RideStatistics, Spectrum
 
 from ..model import comfort
-from ..model.hybrid import HybridModel
 from ..model.parameters import ParameterError, hybrid_from_flat
-from ..model.road import road_psd_from_model
 from ..model.statistics import (SIGNAL_UNITS, SIGNALS, ExponentialMeanSquare, SlidingMeanSquare,
-                                predicted_mean_squares, prediction_band_hz, welch_psd)
+                                welch_psd)
+from ..model.statistics import ride_prediction as prediction
 from .common import (COMFORT_TOPIC, REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC, STREAM_QOS,
                      SchemaParameters, run_node, stamp_to_sec)
 
@@ -47,33 +46,7 @@ SPECTRAL_PARAMS = ('spectral.window', 'spectral.averaging', 'spectral.report_rat
                    'model.speed_tolerance', 'model.max_gap')
 FIELDS = {'T_z': 't_z', 'T_x': 't_x', 'Z_u': 'tire_deflection', 'X_u': 'x_u', 'Z_s': 'z_s', 'a_s': 'a_s'}
 # model output names of the hybrid model for each analysed signal
-MODEL_NAMES = {'T_z': 'T_z', 'T_x': 'T_x', 'Z_u': 'Z_u', 'X_u': 'X_u', 'Z_s': 'Z_s', 'a_s': 'a_s'}
-WEIGHTING = 'Wk'     # ISO 2631-1, seated, vertical
-
-
-def prediction(values: dict, speed: float):
-    """(band_hz, {signal: predicted mean square}) for schema ``values`` at ``speed`` (m/s).
-
-    Uses the truncated modal model's FRF: the one the hybrid-model node integrates.
-    """
-    model = HybridModel(hybrid_from_flat(values, speed=speed), int(values['model.harmonics']),
-                        float(values['model.max_frequency']))
-    band = prediction_band_hz(speed, float(values['road.n_min']), float(values['road.n_max']),
-                              float(values['model.integration_rate']))
-    if speed <= 0 or band[1] <= band[0]:
-        return band, {s: 0.0 for s in SIGNALS}
-    poles = model.modal.lam
-    poles = poles[np.abs(poles.imag) > 0]
-    road = road_psd_from_model(values['road.model'])
-    ms = predicted_mean_squares(model.modal.frf, road, speed, band, poles=poles)
-    out = {s: float(ms[MODEL_NAMES[s]]) for s in SIGNALS}
-    # ISO 2631-1 Wk-weighted body acceleration, over what the published samples can hold
-    band_w = (band[0], min(band[1], 0.5 * float(values['model.publish_rate'])))
-
-    def weighted(w):
-        return {'a_w': comfort.weight_frf(w / (2 * np.pi), model.modal.frf(w)['a_s'], WEIGHTING)}
-    out['a_w'] = float(np.sqrt(predicted_mean_squares(weighted, road, speed, band_w, poles=poles)['a_w']))
-    return band, out
+from ..model.statistics import COMFORT_WEIGHTING as WEIGHTING  # noqa: E402
 
 
 class SpectralAnalysisNode(Node):
