@@ -826,10 +826,46 @@ def response_psd_data(p: HybridParameters, signal: str = 'T_z', omega_bars=(20.0
                             'mean_square_factor': 2.0 if convention == 'thesis' else 1.0})
 
 
+def comfort_spectra_data(p: HybridParameters, speeds=(12.8, 19.2, 32.0), eta: float | None = None,
+                         road: str = 'thesis', harmonics: int = 10, n_points: int = 1500,
+                         band_hz=(0.1, 100.0)) -> FigureData:
+    """Body acceleration PSD, unweighted beside ISO 2631-1 Wk-weighted (one-sided, Hz).
+
+    Hybrid model (the modal model the nodes integrate, ``harmonics``, tire
+    damping ``eta``) on ``road``; weighted = |Wk(f)|^2 times unweighted
+    (:func:`ros2_tire_ride.model.comfort.weighting_magnitude`), so the area
+    under a weighted line is a_w^2 over ``band_hz`` (``meta['a_w']``).
+    """
+    from .model import comfort, response
+    from .model.hybrid import HybridModel
+    eta = default_eta() if eta is None else float(eta)
+    psd_road = _road(road)
+    xl, yl = 'frequency f (Hz)', 'a_s PSD ((m/s^2)^2/Hz)'
+    pu = Panel([], xl, yl, 'unweighted a_s', xscale='log', yscale='log')
+    pw = Panel([], xl, yl, 'ISO 2631-1 Wk-weighted a_s', xscale='log', yscale='log')
+    a_w = {}
+    for i, v in enumerate(speeds):
+        q = dataclasses.replace(p, tire=dataclasses.replace(p.tire, eta=eta)).with_speed(float(v))
+        m = HybridModel(q, harmonics).modal
+        w = psd_grid(2 * math.pi * band_hz[0], 2 * math.pi * band_hz[1], n_points, m.lam)
+        f = w / (2 * math.pi)
+        S = response.response_psd(m.frf, w, q.speed, road=psd_road)['a_s'] * 2 * math.pi   # per Hz
+        W2 = comfort.weighting_magnitude('Wk', f) ** 2
+        label = f'v = {q.speed:.3g} m/s'
+        style = {'color': PALETTE[i % len(PALETTE)], 'lw': 0.9}
+        pu.lines.append(Line(f, S, label, style))
+        pw.lines.append(Line(f, W2 * S, label, style))
+        a_w[label] = float(np.sqrt(np.trapezoid(W2 * S, f)))
+    return FigureData('comfort-spectra', f'Body acceleration, unweighted and Wk-weighted (road: {road}, '
+                      f'eta = {eta:g} s)', [pu, pw], ncols=2, sharey=True,
+                      notes=[f'a_w ({k}) = {x:.3g} m/s^2' for k, x in a_w.items()],
+                      meta={'a_w': a_w, 'band_hz': list(band_hz), 'eta': eta, 'harmonics': harmonics})
+
+
 # ====================================================================== CLI
 
 FIGURES = ('ring-bifurcation', 'galerkin-convergence', 'campbell', 'method-comparison', 'mode-shapes',
-           'response-psd')
+           'response-psd', 'comfort-spectra')
 
 
 def _params(args) -> HybridParameters:
@@ -958,6 +994,13 @@ def _figure_from_args(args) -> FigureData:
             raise ParameterError('--eta', f'{args.eta!r} must be a finite number >= 0 (s)')
         return response_psd_data(p, args.signal, ob, args.units, args.convention, args.harmonics, args.eta,
                                  args.road, _int_range(args.points, '--points', 50, 200000))
+    if name == 'comfort-spectra':
+        p = _params(args)
+        speeds = _float_list(args.speeds, '--speeds')
+        for v in speeds:
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError('--speeds', f'{v!r} must be a speed > 0 m/s')
+        return comfort_spectra_data(p, speeds, args.eta, args.road)
     raise ParameterError('NAME', f'{name!r} is not a figure; allowed: {", ".join(FIGURES)}')
 
 
@@ -1071,3 +1114,8 @@ def register(sub, common):
                    help='Galerkin harmonics of the hybrid FRF (default 20; tire-ride response uses 40)')
     q.add_argument('--road', default='thesis', help="'thesis' (eq. 6.16) or iso8608:A .. iso8608:H")
     q.add_argument('--points', type=int, default=1500, help='log-spaced base grid points (plus pole points)')
+
+    q = fig_parser('comfort-spectra', 'body acceleration PSD, unweighted and ISO 2631-1 Wk-weighted')
+    q.add_argument('--speeds', default='12.8,19.2,32', help='comma-separated speeds, m/s')
+    q.add_argument('--eta', type=float, default=None, help='tire damping, s (default: config/ride.yaml)')
+    q.add_argument('--road', default='thesis', help="'thesis' (eq. 6.16) or iso8608:A .. iso8608:H")

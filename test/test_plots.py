@@ -395,3 +395,19 @@ def test_params_file_is_used(tmp_path, capsys):
     assert rc == 0 and w1 == pytest.approx(galerkin.natural_frequencies(
         dataclasses.replace(p, vehicle=dataclasses.replace(p.vehicle, c=0.0)), 10)[0], rel=1e-12)
     assert all(ln['label'] != 'Table 5.1 (thesis)' for ln in data['panels'][0]['lines'])
+
+
+def test_comfort_spectra_weighted_is_wk_squared_times_unweighted():
+    from ros2_tire_ride.model.comfort import weighting_magnitude
+    from ros2_tire_ride.plots import comfort_spectra_data
+    fig = comfort_spectra_data(hybrid_from_flat(load_parameter_file(cli.config_dir() / "ride.yaml")),
+                               speeds=(19.2,), n_points=400)
+    u, w = fig.panel('unweighted').lines[0], fig.panel('ISO').lines[0]
+    np.testing.assert_allclose(w.y, weighting_magnitude('Wk', u.x) ** 2 * u.y, rtol=1e-12)
+    assert fig.panel('ISO').ylabel == 'a_s PSD ((m/s^2)^2/Hz)' and 'Hz' in fig.panel('ISO').xlabel
+    # Wk passes 4-8 Hz (|W| ~ 1) and cuts the body mode at 1.3 Hz (|W| ~ 0.5) and 50 Hz
+    f = u.x
+    ratio = w.y / u.y
+    assert ratio[np.argmin(abs(f - 6.0))] > 0.9 and ratio[np.argmin(abs(f - 1.3))] < 0.35
+    a_w = fig.meta['a_w']['v = 19.2 m/s']
+    assert a_w ** 2 == pytest.approx(np.trapezoid(w.y, w.x), rel=1e-12) and 0.1 < a_w < 3.0
