@@ -667,3 +667,16 @@ def test_simulate_cli_and_info(tmp_path):
     assert r.returncode == 0 and '/ride/state' in r.stdout and 'Count:      200' in r.stdout
     r = run_cli('--help', tire_ride=True)
     assert r.returncode == 0 and 'info' in r.stdout and 'simulate' in r.stdout
+
+
+def test_analyze_reports_iso_2631_comfort_of_a_s(tmp_path):
+    """a_w of a recorded sine of a_s is |Wk(f)| times its RMS (bag analyze = ride/comfort)."""
+    from ros2_tire_ride.bag.analyze import analyze_bag
+    from ros2_tire_ride.model.comfort import weighting_magnitude
+    bag = tmp_path / 'sines'
+    _sine_bag(bag)
+    a = analyze_bag(bag, VALUES, predict=True)
+    amp = np.sqrt(2 * a.mean_squares['a_s'])       # the recorded sine's amplitude
+    freq = FREQ['a_s']
+    assert a.comfort['a_w'] == pytest.approx(weighting_magnitude('Wk', [freq])[0] * amp / np.sqrt(2), rel=0.01)
+    assert a.comfort['a_w_predicted'] > 0 and a.comfort['weighting'] == 'Wk'

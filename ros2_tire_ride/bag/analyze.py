@@ -174,6 +174,7 @@ class Analysis:
     stamps: np.ndarray = field(repr=False, default=None)
     samples: np.ndarray = field(repr=False, default=None)
     window_data: np.ndarray = field(repr=False, default=None)
+    comfort: dict | None = None
     prediction: dict | None = None
     band_hz: tuple | None = None
     report: dict | None = None
@@ -191,7 +192,26 @@ class Analysis:
             d['band_hz'] = list(self.band_hz)
         if self.report is not None:
             d['node_report'] = self.report
+        if self.comfort is not None:
+            d['comfort'] = self.comfort
         return d
+
+
+def comfort_of(a_s: np.ndarray, fs: float, n_window: int) -> dict:
+    """ISO 2631-1 metrics of recorded a_s as the spectral node forms them (ride/comfort):
+    Wk-weighted from the first sample, a_w over the last ``n_window`` samples, MTVV, VDV and
+    crest factor over everything."""
+    from ..model import comfort
+    a = np.asarray(a_s, float)
+    a = a[np.isfinite(a)]
+    aw, _ = comfort.apply_weighting(a, fs, 'Wk')
+    m = comfort.comfort_metrics(aw, fs)
+    a_w = float(np.sqrt(np.mean(aw[-n_window:] ** 2))) if aw.size else math.nan
+    return {'weighting': 'Wk', 'a_w': a_w, 'mtvv': float(m.mtvv), 'vdv': float(m.vdv),
+            'crest_factor': float(m.crest_factor), 'duration': float(m.duration),
+            'crest_factor_exceeded': bool(m.crest_factor_exceeded),
+            'mtvv_ratio_exceeded': bool(m.mtvv_ratio_exceeded), 'vdv_ratio_exceeded': bool(m.vdv_ratio_exceeded),
+            'comfort_reactions': list(comfort.comfort_reaction(a_w))}
 
 
 def analyze_bag(path, values: dict, *, topic: str | None = None, window: float | None = None,
@@ -228,9 +248,11 @@ def analyze_bag(path, values: dict, *, topic: str | None = None, window: float |
         rms={s: float(math.sqrt(max(ms[j], 0.0))) for j, s in enumerate(SIGNALS)},
         spectra=sp.spectra(), counters=dict(sp.counters), messages=len(t),
         stamps=t[:stop], samples=y[:stop], window_data=sp.window_samples())
+    res.comfort = comfort_of(y[:stop, SIGNALS.index('a_s')], sp.fs, sp.n)
     if predict:
         band, pred = prediction(values, float(sp.speed))
         res.prediction, res.band_hz = pred, (float(band[0]), float(band[1]))
+        res.comfort['a_w_predicted'] = float(pred['a_w'])
     if rep is not None:
         t_ns, m = rep
         res.report = {'stamp': stamp_sec(m.header.stamp), 'sample_count': int(m.sample_count),
