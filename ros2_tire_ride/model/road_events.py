@@ -131,8 +131,28 @@ def _ramp(s):
     return 0.5 * (1.0 - c), 0.5 * _PI * sn, 0.5 * _PI * _PI * c
 
 
+class _ByDerivative:
+    """``elevation``, ``slope``, ``curvature`` and ``evaluate`` from one ``derivative(x, order)``."""
+
+    def elevation(self, x_m):
+        """Elevation Z (m) at distances x (m)."""
+        return self.derivative(x_m, 0)
+
+    def slope(self, x_m):
+        """Slope dZ/dx (m/m) at distances x (m)."""
+        return self.derivative(x_m, 1)
+
+    def curvature(self, x_m):
+        """d^2Z/dx^2 (1/m) at distances x (m)."""
+        return self.derivative(x_m, 2)
+
+    def evaluate(self, x_m):
+        """(elevation m, slope m/m) at distances x (m), like ``RoadProfile.evaluate``."""
+        return self.derivative(x_m, 0), self.derivative(x_m, 1)
+
+
 @dataclass(frozen=True)
-class RoadEvent:
+class RoadEvent(_ByDerivative):
     """One discrete road event (see the module docstring for the shapes).
 
     ``kind`` one of :data:`EVENT_KINDS`; ``position_m`` leading edge x0 (m);
@@ -236,22 +256,6 @@ class RoadEvent:
         if inside.any():
             out[inside] = self._local(s[inside], order)
         return out if out.ndim else float(out)
-
-    def elevation(self, x_m):
-        """Event elevation (m) at distances x (m)."""
-        return self.derivative(x_m, 0)
-
-    def slope(self, x_m):
-        """Event slope dZ/dx (m/m) at distances x (m); continuous (C1 shapes)."""
-        return self.derivative(x_m, 1)
-
-    def curvature(self, x_m):
-        """d^2Z/dx^2 (1/m) at distances x (m); piecewise continuous (jumps at ramp ends)."""
-        return self.derivative(x_m, 2)
-
-    def evaluate(self, x_m):
-        """(elevation m, slope m/m) at distances x (m), like ``RoadProfile.evaluate``."""
-        return self.elevation(x_m), self.slope(x_m)
 
     def spec(self) -> str:
         """The compact spec item that parses back to this event."""
@@ -471,7 +475,7 @@ def _hermite(xk, zk, dk, x, order):
 
 
 @dataclass(frozen=True, eq=False)
-class MeasuredProfile:
+class MeasuredProfile(_ByDerivative):
     """A measured road profile with the ``RoadProfile`` interface (see module docstring).
 
     Built by :func:`load_profile_csv` / :func:`parse_profile_csv` or directly
@@ -589,23 +593,8 @@ class MeasuredProfile:
         out = np.asarray(out, dtype=float)
         return out if out.ndim else float(out)
 
-    def elevation(self, x_m):
-        """Z_r(x) (m) at distances x (m)."""
+    def __call__(self, x_m):
         return self.derivative(x_m, 0)
-
-    def slope(self, x_m):
-        """dZ_r/dx (m/m) at distances x (m)."""
-        return self.derivative(x_m, 1)
-
-    def curvature(self, x_m):
-        """d^2Z_r/dx^2 (1/m) at distances x (m) (piecewise linear, jumps at the samples)."""
-        return self.derivative(x_m, 2)
-
-    def evaluate(self, x_m):
-        """(Z_r(x) in m, dZ_r/dx in m/m) at distances x (m), like ``RoadProfile.evaluate``."""
-        return self.derivative(x_m, 0), self.derivative(x_m, 1)
-
-    __call__ = elevation
 
     def describe(self) -> dict:
         d = np.diff(self.distance_m)

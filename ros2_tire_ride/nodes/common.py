@@ -107,6 +107,36 @@ class SchemaParameters:
             self._apply(dict(self.values), changed)
 
 
+class InputDiagnostics:
+    """Counters of one node input on ``/diagnostics`` (1 Hz), and a log line when a watched one moves.
+
+    ``watched``: counters that mean dropped, bridged or restarted input; any of
+    them above zero makes the status WARN.
+    """
+
+    def __init__(self, node: Node, what: str, hardware_id: str, watched: Iterable[str]):
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.node, self.what, self.hardware_id, self.watched = node, what, hardware_id, tuple(watched)
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._last: dict = {}
+
+    def publish(self, counters: dict, extra: dict | None = None) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        arr = DiagnosticArray()
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        st = DiagnosticStatus(name=f'{self.node.get_name()}: {self.what}', hardware_id=self.hardware_id)
+        bad = any(counters[k] for k in self.watched)
+        st.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+        st.message = f'{self.what}: samples dropped, bridged or restarted' if bad else 'ok'
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in {**counters, **(extra or {})}.items()]
+        arr.status = [st]
+        self.pub.publish(arr)
+        if any(counters[k] != self._last.get(k, 0) for k in self.watched):
+            self.node.get_logger().warning(
+                f'{self.what}: ' + ', '.join(f'{k} {counters[k]}' for k in self.watched))
+        self._last = dict(counters)
+
+
 def run_node(factory: Callable[[], Node], args=None) -> int:
     """init, spin an EventsExecutor, shutdown.  A bad startup parameter exits 2 with its message."""
     from rclpy.executors import ExternalShutdownException

@@ -21,7 +21,6 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -31,7 +30,8 @@ from ros2_tire_ride_msgs.msg import RideState, RoadProfile
 from ..model.hybrid import HybridModel
 from ..model.integrator import RideIntegrator
 from ..model.parameters import ParameterError, hybrid_from_flat
-from .common import ACCEL_TOPIC, FORCE_TOPIC, ROAD_TOPIC, STATE_TOPIC, STREAM_QOS, SchemaParameters, run_node
+from .common import (ACCEL_TOPIC, FORCE_TOPIC, ROAD_TOPIC, STATE_TOPIC, STREAM_QOS, InputDiagnostics,
+                     SchemaParameters, run_node)
 
 MODEL_PARAMS = ('speed', 'tire.a', 'tire.b', 'tire.h', 'tire.rho', 'tire.E', 'tire.p', 'tire.eta',
                 'vehicle.m_s', 'vehicle.m_w', 'vehicle.k', 'vehicle.c', 'model.harmonics',
@@ -68,10 +68,10 @@ class HybridModelNode(Node):
         self.pub_force = self.create_publisher(WrenchStamped, FORCE_TOPIC, STREAM_QOS)
         self.pub_accel = self.create_publisher(AccelStamped, ACCEL_TOPIC, STREAM_QOS)
         self.pub_state = self.create_publisher(RideState, STATE_TOPIC, STREAM_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diagnostics = InputDiagnostics(self, 'road input', 'hybrid_model',
+                                            ('dropped_nonfinite', 'dropped_backwards', 'gaps', 'resets'))
         self.sub = self.create_subscription(RoadProfile, ROAD_TOPIC, self._on_road, STREAM_QOS)
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics)
-        self._last_counts = {}
         m = self.integrator.model
         self.get_logger().info(
             f'hybrid model: {m.harmonics} harmonics, {m.modal.n_modes} modes kept below '
@@ -170,24 +170,8 @@ class HybridModelNode(Node):
         self.pub_state.publish(s)
 
     def _publish_diagnostics(self):
-        counts = self.integrator.counters.as_dict()
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        st = DiagnosticStatus(name=f'{self.get_name()}: road input', hardware_id='hybrid_model')
-        bad = counts['dropped_nonfinite'] + counts['dropped_backwards']
-        st.level = DiagnosticStatus.WARN if bad or counts['resets'] else DiagnosticStatus.OK
-        st.message = 'road samples dropped or restarted' if st.level != DiagnosticStatus.OK else 'ok'
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in counts.items()]
-        st.values.append(KeyValue(key='model_speed', value=f'{self.integrator.model_speed:.6g}'))
-        arr.status = [st]
-        self.pub_diag.publish(arr)
-        watched = ('dropped_nonfinite', 'dropped_backwards', 'resets', 'gaps')
-        if any(counts[k] != self._last_counts.get(k, 0) for k in watched):
-            self.get_logger().warning(
-                f"road input: dropped {counts['dropped_nonfinite']} non-finite, "
-                f"{counts['dropped_backwards']} backwards; {counts['gaps']} gaps bridged; "
-                f"{counts['resets']} restarts")
-        self._last_counts = counts
+        self.diagnostics.publish(self.integrator.counters.as_dict(),
+                                 {'model_speed': f'{self.integrator.model_speed:.6g}'})
 
     def destroy_node(self):
         if getattr(self, '_pool', None) is not None:

@@ -25,7 +25,6 @@ import concurrent.futures
 import math
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from ros2_tire_ride_msgs.msg import RideComfort, RideState, RideStatistics, Spectrum
@@ -36,7 +35,7 @@ from ..model.statistics import (SIGNAL_UNITS, SIGNALS, ExponentialMeanSquare, Sl
                                 welch_psd)
 from ..model.statistics import ride_prediction as prediction
 from .common import (COMFORT_TOPIC, REPORT_QOS, SPECTRUM_TOPIC, STATE_TOPIC, STATS_TOPIC, STREAM_QOS,
-                     SchemaParameters, run_node, stamp_to_sec)
+                     InputDiagnostics, SchemaParameters, run_node, stamp_to_sec)
 
 SPECTRAL_PARAMS = ('spectral.window', 'spectral.averaging', 'spectral.report_rate', 'spectral.spectrum_rate',
                    'spectral.segment_length', 'road.model', 'road.n_min', 'road.n_max',
@@ -68,7 +67,8 @@ class SpectralAnalysisNode(Node):
         self.pub_stats = self.create_publisher(RideStatistics, STATS_TOPIC, REPORT_QOS)
         self.pub_spec = self.create_publisher(Spectrum, SPECTRUM_TOPIC, REPORT_QOS)
         self.pub_comfort = self.create_publisher(RideComfort, COMFORT_TOPIC, REPORT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diagnostics = InputDiagnostics(self, 'ride/state input', 'spectral_analysis',
+                                            ('dropped_nonfinite', 'dropped_backwards', 'resets'))
         self.sub = self.create_subscription(RideState, STATE_TOPIC, self._on_state, STREAM_QOS)
         self._timers = []
         self._make_timers()
@@ -238,15 +238,7 @@ class SpectralAnalysisNode(Node):
             self.pub_spec.publish(s)
 
     def _diagnostics(self):
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        st = DiagnosticStatus(name=f'{self.get_name()}: ride/state input', hardware_id='spectral_analysis')
-        bad = self.counters['dropped_nonfinite'] + self.counters['dropped_backwards']
-        st.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
-        st.message = 'messages dropped' if bad else 'ok'
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in self.counters.items()]
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        self.diagnostics.publish(self.counters)
 
     def destroy_node(self):
         if getattr(self, '_pool', None) is not None:
