@@ -83,8 +83,12 @@ def undamped(p):
                                tire=dataclasses.replace(p.tire, eta=0.0))
 
 
-def hybrid_frequencies(p, method: str, harmonics: int, elements: int):
-    """Undamped natural frequencies (rad/s) of the hybrid model by ``method``."""
+def hybrid_frequencies(p, method: str, harmonics: int, elements: int,
+                       static_relation: str = 'consistent'):
+    """Undamped natural frequencies (rad/s) of the hybrid model by ``method``.
+
+    ``static_relation`` is the FE element's T1 (``fem.STATIC_RELATIONS``).
+    """
     if method == 'galerkin':
         from .model import galerkin
         return galerkin.natural_frequencies(p, harmonics)
@@ -93,13 +97,16 @@ def hybrid_frequencies(p, method: str, harmonics: int, elements: int):
         return np.asarray(exact.natural_frequencies(p))
     if method == 'fem':
         from .model import fem
-        return np.asarray(fem.natural_frequencies(p, n_elements=elements))
+        return np.asarray(fem.natural_frequencies(p, n_elements=elements,
+                                                  static_relation=static_relation))
     raise ParameterError('--method', f'{method!r} is not allowed; allowed: galerkin, exact, fem')
 
 
 def cmd_modes(args):
     from .model import galerkin
     _, p = _params(args, args.omega_bar)
+    if args.static_relation != 'consistent' and args.method != 'fem':
+        raise ParameterError('--static-relation', 'applies to --method fem only')
     if args.damped:
         if args.method != 'galerkin':
             raise ParameterError('--damped', 'damped eigenvalues are computed with --method galerkin')
@@ -114,13 +121,14 @@ def cmd_modes(args):
     else:
         # natural frequencies are those of the undamped model (chapters 4-5)
         pu = undamped(p)
-        w = hybrid_frequencies(pu, args.method, args.harmonics, args.elements)
+        w = hybrid_frequencies(pu, args.method, args.harmonics, args.elements, args.static_relation)
         data = {'method': args.method, 'omega_bar': p.omega_bar, 'frequencies_rad_s': w.tolist(),
                 'eigenvalues': [[0.0, float(x)] for x in w]}
         if args.method == 'galerkin':
             data['harmonics'] = args.harmonics
         if args.method == 'fem':
             data['elements'] = args.elements
+            data['static_relation'] = args.static_relation
         text = '\n'.join(f'{i + 1:3d}  {x:.6f} rad/s' for i, x in enumerate(w))
     _emit(args, data, text)
 
@@ -240,6 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--method', choices=('galerkin', 'exact', 'fem'), default='galerkin')
     p.add_argument('--harmonics', type=int, default=5, help='Galerkin harmonics n (N_hat = 2n + 1)')
     p.add_argument('--elements', type=int, default=72, help='finite elements N')
+    p.add_argument('--static-relation', choices=('consistent', 'printed'), default='consistent',
+                   help="FE element's u-v relation T1: N0 = 0 (consistent) or eq. 4.37 as printed")
     p.add_argument('--omega-bar', type=float, default=0.0, help='tire angular velocity, rad/s')
     p.add_argument('--damped', action='store_true', help='damped eigenvalues (Table 6.1)')
     p.set_defaults(func=cmd_modes)

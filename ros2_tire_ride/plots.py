@@ -57,9 +57,10 @@ Thesis discrepancies seen in these figures
 * Fig. 5.3 / sec. 5.3 report a "maximum deviation of about 13 %" between
   the methods, at the first frequency, and no FEM values for modes 2-3.  With
   consistent formulations the three methods agree to 4.5e-4 (Galerkin,
-  n = 40) and 1.2e-3 (FEM, N = 144) over the first 11 modes at omega_bar = 0
-  and 100; the thesis's 13 % is its FE model's sqrt(k/m_s) "first mode"
-  (see :mod:`ros2_tire_ride.model.fem`).
+  n = 40) and 7e-6 (FEM, N = 144; 2.0e-4 at omega_bar = 100 against the
+  exact solution of the printed (5.6), which lacks the momentum flux) over
+  the first 11 modes at omega_bar = 0 and 100; the thesis's 13 % is its FE
+  model's sqrt(k/m_s) "first mode" (see :mod:`ros2_tire_ride.model.fem`).
 * Fig. 6.6 vs 6.7 compares the hybrid Z_u (tire deflection U(pi)) with the
   2-DOF Z_u (absolute hub displacement); use ``--signal hub`` for the
   hybrid's absolute hub height, the like-for-like comparison.
@@ -70,11 +71,10 @@ Thesis discrepancies seen in these figures
 * Fig. 5.4: omega_1 = 8.3803 and Z_s/Z_u = 4.552 are consistent with each
   other (k/(k - m_s w^2) = 4.5522 at 8.3803) but one unit of the last digit
   below the exact 8.38039 (4.5526); Figs. 5.5-5.7 round correctly.
-* Richardson extrapolation of the FEM frequencies assuming h^2 helps only the
-  modes whose observed order is near 2 (the symmetric modes at rest, the
-  first modes at speed); the modes with observed order 3-3.7 get worse, so
-  the largest error of (4 w_144 - w_72)/3 at omega_bar = 100 (1.24e-3) is not
-  below that of N = 144 alone (1.17e-3).
+* The FEM converges at ~h^3.5 on these meshes (with the consistent T1 of
+  :mod:`ros2_tire_ride.model.fem`), so its Richardson extrapolate removes an
+  h^4 term, (16 w_144 - w_72)/15: largest error 2.4e-6 against 6.8e-6 for
+  N = 144 alone.
 """
 from __future__ import annotations
 
@@ -456,8 +456,8 @@ def method_comparison_data(p: HybridParameters, omega_bars=(0.0, 100.0), n_modes
     """Fig. 5.3: omega_method / omega_exact vs mode number, one panel per omega_bar.
 
     Lines: Galerkin (``harmonics``), FEM (``elements``) and the Richardson
-    extrapolate (4 w_N - w_{N/2}) / 3 of FEM (h^2, see the module docstring
-    for where it helps).
+    extrapolate (16 w_N - w_{N/2}) / 15 of FEM (its leading h^4 term, see the
+    module docstring).
     """
     from .model import fem
     panels = []
@@ -472,8 +472,8 @@ def method_comparison_data(p: HybridParameters, omega_bars=(0.0, 100.0), n_modes
                       {'marker': 's', 'color': PALETTE[1]})]
         if elements % 2 == 0:
             wh = fem.natural_frequencies(undamped(q), n_elements=elements // 2, n_modes=n_modes)[:n_modes]
-            wr = (4 * np.array([m['fem'] for m in c['modes']]) - wh) / 3
-            lines.append(Line(k, wr / we, f'FEM Richardson {elements // 2}/{elements} (h^2)',
+            wr = (16 * np.array([m['fem'] for m in c['modes']]) - wh) / 15
+            lines.append(Line(k, wr / we, f'FEM Richardson {elements // 2}/{elements} (h^4)',
                               {'marker': 'x', 'color': PALETTE[2], 'linestyle': ':'}))
         panels.append(Panel(lines, 'mode number (-)', 'omega / omega_exact (-)',
                             f'omega_bar = {float(ob):g} rad/s'))

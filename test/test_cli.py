@@ -29,6 +29,20 @@ def test_modes_galerkin_table_4_1_column_2(capsys):
     assert d['frequencies_rad_s'] == pytest.approx(ref, abs=6e-4)
 
 
+def test_modes_fem_meets_table_5_1_and_offers_the_printed_t1(capsys):
+    """FEM N = 72 at omega_bar = 100: within 3e-4 of Table 5.1 (its mode 3 is 2.7e-4 off the
+    consistent limit, model/fem.py); with eq. 4.37's T1 as printed 0.84 % off."""
+    from ros2_tire_ride.model.fem import TABLE_5_1
+    d = run_json(capsys, 'modes', '--method', 'fem', '--elements', '72', '--omega-bar', '100')
+    assert d['elements'] == 72 and d['static_relation'] == 'consistent'
+    assert d['frequencies_rad_s'][:11] == pytest.approx(TABLE_5_1[100.0], rel=3e-4)
+    p = run_json(capsys, 'modes', '--method', 'fem', '--elements', '72', '--omega-bar', '100',
+                 '--static-relation', 'printed')
+    assert p['static_relation'] == 'printed'
+    worst = max(abs(w / t - 1) for w, t in zip(p['frequencies_rad_s'], TABLE_5_1[100.0]))
+    assert 8e-3 < worst < 9e-3
+
+
 def test_modes_damped_table_6_1_row_2(capsys):
     d = run_json(capsys, 'modes', '--harmonics', '40', '--omega-bar', '0', '--damped')
     re, im = d['eigenvalues'][1]
@@ -67,6 +81,7 @@ def test_response_physical_converges_with_tire_damping(capsys, tmp_path):
 
 @pytest.mark.parametrize('argv, name', [
     (['modes', '--omega-bar', '2500'], 'omega_bar'),
+    (['modes', '--method', 'exact', '--static-relation', 'printed'], '--static-relation'),
     (['response', '--omega-bar', '20', '--road', 'iso8608:Q'], '--road'),
     (['weighting', '--name', 'Wk', '--frequencies', 'a,b'], '--frequencies'),
 ])

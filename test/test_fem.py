@@ -38,12 +38,17 @@ def params(omega_bar: float) -> HybridParameters:
 
 
 TABLE_5_1 = {ob: np.array(v) for ob, v in fem.TABLE_5_1.items()}
-EXACT_0 = np.array([8.3804, 52.7044, 140.0543, 282.2011, 424.4659, 582.3625, 716.0556,
-                    875.0845, 1003.3742, 1167.3011, 1293.5941])
-EXACT_FLUX_100 = np.array([8.4712, 54.7269, 134.4911, 283.9248, 416.8282, 542.0937, 682.2779,
-                           822.8116, 946.9123, 1096.2036, 1247.3654])
-EXACT_THESIS_CUT_100 = np.array([8.4712, 54.7269, 134.5182, 283.9247, 416.8276, 542.0932,
-                                 682.2778, 822.8116, 946.9122, 1096.2036, 1247.3654])
+EXACT_0 = np.array([8.3803871, 52.704397, 140.0542904, 282.2010467, 424.4659421, 582.3625433,
+                    716.0556491, 875.0845027, 1003.3742183, 1167.3010846, 1293.5940745])
+EXACT_FLUX_100 = np.array([8.471198, 54.7269154, 134.4911307, 283.9247691, 416.8282456,
+                           542.0937189, 682.2779207, 822.8116361, 946.9123141, 1096.2036262,
+                           1247.3654091])
+EXACT_THESIS_CUT_100 = np.array([8.4711977, 54.7269, 134.5182401, 283.9246653, 416.8275895,
+                                 542.0931819, 682.2778496, 822.8116034, 946.9121825,
+                                 1096.2035928, 1247.3653975])
+# the shooting roots are good to ~1.5e-7 relative (8 segments; model/exact.py, which anchors
+# each exponential at the nearer end of the cut, agrees to that and FE N = 1152 to 1e-8)
+EXACT_RTOL = 1.5e-7
 NS = (36, 72, 144, 288)
 
 
@@ -80,11 +85,17 @@ def test_matrix_structure(ob):
     assert m.K_strain[d.Z_s, d.Z_u] == -VEH.k
 
 
-def test_element_matches_literal_thesis_construction():
-    """psi basis (4.33), D (4.35), T1 (4.37), T2 (4.39)-(4.41), K (4.44) read literally."""
+@pytest.mark.parametrize('relation', fem.STATIC_RELATIONS)
+def test_element_matches_literal_thesis_construction(relation):
+    """psi basis (4.33), D (4.35), T1 (4.37), T2 (4.39)-(4.41), K (4.44) read literally.
+
+    ``'printed'``: T1 with the hoop force N0 as (4.37) prints it; ``'consistent'``:
+    T1 with N0 = 0.  The prestress energy N0 u'^2 of (4.42) is in K either way.
+    """
     N, ob = 18, 100.0
     t = TIRE
     a, EI, EA, N0, rA = t.a, t.E * t.I, t.E * t.A, t.N0(ob), t.rho * t.A
+    N0_t1 = N0 if relation == 'printed' else 0.0
     th0 = 2 * math.pi / N
 
     def psi(b):
@@ -103,7 +114,7 @@ def test_element_matches_literal_thesis_construction():
                                              math.cos(b0) - b0 * math.sin(b0)], atol=1e-15)
     I6 = np.eye(6)
     T1 = (EI / a**4 * D @ D @ D - EA / a**2 * D) @ np.linalg.inv(
-        EI / a**4 * np.linalg.matrix_power(D, 4) + EA / a**2 * I6 - N0 / a**2 * D @ D)
+        EI / a**4 * np.linalg.matrix_power(D, 4) + EA / a**2 * I6 - N0_t1 / a**2 * D @ D)
     P = np.column_stack([psi(0), T1 @ psi(0), T1 @ D @ psi(0),
                          psi(th0), T1 @ psi(th0), T1 @ D @ psi(th0)])
     T2 = np.linalg.inv(P)
@@ -116,7 +127,7 @@ def test_element_matches_literal_thesis_construction():
     K_lit = a * (EI / a**4 * B @ Ipp @ B.T + EA / a**2 * Mm @ Ipp @ Mm.T
                  + N0 / a**2 * Pp @ Ipp @ Pp.T)
     M_lit = rA * a * (T2 @ Ipp @ T2.T + T2 @ T1 @ Ipp @ T1.T @ T2.T)
-    el = fem.element_matrices(t, ob, N)
+    el = fem.element_matrices(t, ob, N, relation)
     # row convention of the thesis: U = d P, v = d psi -> K_lit acts on the same DOF order
     np.testing.assert_allclose(el['K'], K_lit, rtol=0, atol=1e-9 * np.abs(K_lit).max())
     # the literal M loses digits to cancellation in T2 (int psi psi^T) T2^T (cond(P) = 3e5 here,
@@ -124,18 +135,20 @@ def test_element_matches_literal_thesis_construction():
     np.testing.assert_allclose(el['M'], M_lit, rtol=0, atol=2e-6 * np.abs(M_lit).max())
     # nodal interpolation: the element's shape functions reproduce the DOFs
     xi = np.array([-1.0, 1.0])
-    bas = fem._element_basis(t, N0, N, xi)
+    bas = fem._element_basis(t, N0_t1, N, xi)
     np.testing.assert_allclose(bas.Nv, [[1, 0, 0, 0, 0, 0], [0, 0, 0, 1, 0, 0]], atol=1e-10)
     np.testing.assert_allclose(bas.Nu, [[0, 1, 0, 0, 0, 0], [0, 0, 0, 0, 1, 0]], atol=1e-10)
     np.testing.assert_allclose(bas.dNu, [[0, 0, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1]], atol=1e-9)
 
 
 @pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18, reason='no extended precision')
-def test_element_mass_against_long_double_literal():
+@pytest.mark.parametrize('relation', fem.STATIC_RELATIONS)
+def test_element_mass_against_long_double_literal(relation):
     """In 80-bit arithmetic the literal (4.39)-(4.41) mass matrix agrees with ours at N = 36."""
     LD = np.longdouble
     t, N, ob = TIRE, 36, 100.0
-    a, N0, rA = LD(t.a), LD(t.N0(ob)), LD(t.rho) * LD(t.A)
+    a, rA = LD(t.a), LD(t.rho) * LD(t.A)
+    N0 = LD(t.N0(ob)) if relation == 'printed' else LD(0)
     EI, EA = LD(t.E) * LD(t.I), LD(t.E) * LD(t.A)
 
     def inv(A):
@@ -167,7 +180,7 @@ def test_element_mass_against_long_double_literal():
     Ipp = sum(LD(w) * th0 / 2 * np.outer(psi(th0 / 2 * (LD(x) + 1)), psi(th0 / 2 * (LD(x) + 1)))
               for x, w in zip(xg, wg))
     M_lit = rA * a * (T2 @ Ipp @ T2.T + T2 @ T1 @ Ipp @ T1.T @ T2.T)
-    M = fem.element_matrices(t, ob, N)['M']
+    M = fem.element_matrices(t, ob, N, relation)['M']
     assert float(np.abs(M - M_lit).max() / np.abs(M_lit).max()) < 1e-7     # 1e-5 in double
 
 
@@ -210,7 +223,7 @@ def test_center_fixed_ring_tables_2_1_and_2_3():
     for wex in ring_closed_form(100.0, 2)[:2]:
         assert np.min(rel(w1, wex)) < 5e-5
     # n = 0 at omega_bar > 0: one root omega^2 < 0 of (2.22) -> a real lambda pair +-99.502
-    # (FE: 99.591, 99.509, 99.503 at N = 36, 72, 144; uniform U is not in the element space)
+    # (FE: 99.517, 99.503, 99.502 at N = 36, 72, 144; uniform U is not in the element space)
     c2 = TIRE.E / (TIRE.rho * TIRE.a**2)
     ob = 100.0
     x = ((c2 + 2 * ob**2) - math.sqrt((c2 + 2 * ob**2)**2 - 4 * (ob**4 - c2 * ob**2))) / 2
@@ -222,52 +235,111 @@ def test_center_fixed_ring_tables_2_1_and_2_3():
 
 # ------------------------------------------------------------------ convergence
 
+@pytest.fixture(scope='module')
+def freqs_printed():
+    """First 11 FE frequencies with T1 as (4.37) prints it (N0 in T1), N = 72, 144, 288."""
+    return {ob: {N: fem.natural_frequencies(params(ob), N, 11, static_relation='printed')
+                 for N in NS[1:]} for ob in (0.0, 100.0)}
+
+
+@pytest.mark.parametrize('ob', [0.0, 100.0])
+@pytest.mark.parametrize('N', [18, 72])
+def test_shape_functions_contain_rigid_translation(N, ob):
+    """The consistent T1 puts the translation (U, V) = (cos phi, -sin phi) into every element.
+
+    psi (4.33) spans the static solutions of the unprestressed ring (the kernel
+    of D^2 (D^2 + 1)^2), and u = T1 v with N0 = 0 in T1 solves both of its
+    static equations, so the translation, strain-free in EI and EA, is
+    interpolated exactly from its nodal values.  With the hoop force in T1, as
+    (4.37) prints it, the element pairs are u = r cos, v = -sin with
+    r = (EI/a^4 + EA/a^2) / (EI/a^4 + EA/a^2 + N0/a^2) = 0.983 (0.981 at
+    omega_bar = 100): the interpolant of the nodal values misses the
+    translation by 5e-5 at N = 72 (9e-3 at N = 18) and carries spurious
+    membrane strain.
+    """
+    err = {}
+    for relation in fem.STATIC_RELATIONS:
+        m = fem.assemble(params(ob), N, configuration='center_fixed', static_relation=relation)
+        q = np.zeros(m.dofs.n_dof)
+        q[m.dofs.v], q[m.dofs.u], q[m.dofs.du] = -np.sin(m.dofs.phi), np.cos(m.dofs.phi), -np.sin(m.dofs.phi)
+        phi, U, V = fem.interpolate(m, q, 8)
+        err[relation] = max(np.abs(U - np.cos(phi)).max(), np.abs(V + np.sin(phi)).max())
+    assert err['consistent'] < 1e-13
+    assert err['printed'] > (1e-5 if N == 72 else 1e-3)
+
+
 def test_convergence_omega0_table_5_1(freqs):
+    """At rest: upper bounds of every exact frequency, errors well inside the targets, order > 2.
+
+    Measured (largest over the 11 modes, against the exact solution): 7.8e-4,
+    8.5e-5, 6.8e-6 at N = 36, 72, 144; the targets are 0.5 % at N = 72 and
+    0.1 % at N = 144.  Tolerances: the measured values x 1.8 (a regression
+    of the element shows as a factor, not a digit).
+    """
     f = freqs[0.0]
     err = {N: rel(f[N], TABLE_5_1[0.0]).max() for N in NS}
-    assert err[72] < 5e-3 and err[144] < 1e-3                   # 0.42 %, 0.072 %
-    assert err[36] > err[72] > err[144] > err[288]
-    # O(h^2): max-error order >= 2 and tending to 2; each mode at least O(h^2)
-    order = [math.log2(err[a] / err[b]) for a, b in zip(NS, NS[1:])]
-    assert all(o > 1.9 for o in order) and order[-1] < 2.6, order
+    assert err[72] < 5e-3 and err[144] < 1e-3                   # the targets
     e = {N: rel(f[N], EXACT_0) for N in NS}
-    per_mode = np.log2(e[144] / e[288])
-    assert per_mode.min() > 1.9, per_mode
-    # Richardson (4 w_2N - w_N) / 3 approaches the exact values
-    r72 = (4 * f[144] - f[72]) / 3
-    r144 = (4 * f[288] - f[144]) / 3
-    assert rel(r72, EXACT_0).max() < rel(f[144], EXACT_0).max()
-    assert rel(r144, EXACT_0).max() < 4e-5                       # vs 1.6e-4 for N = 288
-    assert rel(r144, TABLE_5_1[0.0]).max() < 5e-5                 # the table's rounding
+    assert e[36].max() < 1.4e-3 and e[72].max() < 1.5e-4 and e[144].max() < 1.2e-5
+    # conforming Rayleigh-Ritz of a symmetric definite problem: every frequency from above
+    # (the smallest margin, 8e-7 at N = 144, is 5x the reference's precision)
+    for N in NS[:3]:
+        assert np.all(f[N] > EXACT_0 * (1 + EXACT_RTOL)), N
+    # per mode at least O(h^2); observed 3.0-4.1 (an h^4 part leads at these meshes)
+    for a, b in ((36, 72), (72, 144)):
+        assert np.log2(e[a] / e[b]).min() > 2.5
+    # Richardson for the leading h^4 term, (16 w_144 - w_72) / 15: 3x closer (2.4e-6)
+    r = (16 * f[144] - f[72]) / 15
+    assert rel(r, EXACT_0).max() < e[144].max() / 2
+    # converged, the FE model meets Table 5.1 within its 3-decimal rounding (4.6e-5 of mode 1,
+    # 8.380 for 8.38039; mode 11 is printed 1293.591 for the exact 1293.5941, 2.4e-6)
+    assert rel(f[288], TABLE_5_1[0.0]).max() < 5e-5
 
 
 def test_convergence_omega100(freqs):
-    """Errors at omega_bar = 100 against Table 5.1 and the exact solution (with/without flux).
+    """omega_bar = 100: against the exact solution with the momentum flux at the cut.
 
-    The consistent FE model converges at O(h^2) to the exact solution that
-    includes the momentum flux at the contact point (EXACT_FLUX_100).  Its
-    discretisation error at omega_bar = 100 is larger than at rest (backward
-    waves in the Eulerian frame have higher wave numbers at a given
-    frequency): 0.84 % at N = 72 and 0.13 % at N = 144 against Table 5.1
-    (0.12 % against EXACT_FLUX_100), so the 0.5 % / 0.1 % targets of the
-    brief are met at omega_bar = 0 but not at omega_bar = 100.
+    The consistent FE model (no cut condition) converges to the exact solution
+    whose axial-force jump contains the momentum flux (EXACT_FLUX_100, see
+    model/fem.py): 7.8e-4, 8.3e-5, 7.3e-6 at N = 36, 72, 144, 8e-7 at 288.
+    Table 5.1's omega_bar = 100 column differs from that solution by up to
+    2.7e-4 (mode 3, the printed (5.6)), which bounds the error against the
+    table from N = 72 on.
     """
     f = freqs[100.0]
     err = {N: rel(f[N], TABLE_5_1[100.0]).max() for N in NS}
-    assert err[72] < 9e-3 and err[144] < 1.4e-3 and err[288] < 4e-4
-    assert err[36] > err[72] > err[144] > err[288]
+    assert err[72] < 5e-3 and err[144] < 1e-3                   # the targets
+    assert err[72] < 3e-4 and err[288] < 2.8e-4
     e = {N: rel(f[N], EXACT_FLUX_100) for N in NS}
-    order = [math.log2(e[a].max() / e[b].max()) for a, b in zip(NS, NS[1:])]
-    assert all(o > 1.9 for o in order), order
-    assert np.log2(e[144] / e[288]).min() > 1.9
-    r144 = (4 * f[288] - f[144]) / 3
-    assert rel(r144, EXACT_FLUX_100).max() < 8e-5
+    assert e[36].max() < 1.4e-3 and e[72].max() < 1.5e-4 and e[144].max() < 1.3e-5
+    for a, b in ((36, 72), (72, 144)):
+        assert np.log2(e[a] / e[b]).min() > 2.5
+    r = (16 * f[144] - f[72]) / 15
+    assert rel(r, EXACT_FLUX_100).max() < e[144].max() / 2
     # mode 3 (horizontal hub mode) resolves the momentum-flux term: the FE limit is the
-    # flux solution 134.4911, not the printed-(5.6) solution 134.5182 (-2.0e-4)
-    assert rel(r144[2], EXACT_FLUX_100[2]) < 5e-6
-    assert rel(r144[2], EXACT_THESIS_CUT_100[2]) > 1.5e-4
-    # and against the printed Table 5.1 the converged FE differs by at most ~3e-4
-    assert rel(r144, TABLE_5_1[100.0]).max() < 3.5e-4
+    # flux solution 134.4911, not the printed-(5.6) solution 134.5182 (2.0e-4 away)
+    assert rel(f[288][2], EXACT_FLUX_100[2]) < 1e-6
+    assert rel(f[288][2], EXACT_THESIS_CUT_100[2]) > 1.9e-4
+
+
+@pytest.mark.parametrize('ob', [0.0, 100.0])
+def test_printed_static_relation_converges_slowly_to_the_same_limit(freqs, freqs_printed, ob):
+    """T1 as (4.37) prints it: O(h^2) with 50-100x the error of the consistent element.
+
+    Measured: 0.42 % / 0.072 % at rest and 0.83 % / 0.12 % at omega_bar = 100
+    (N = 72 / 144), per-mode order 2.0-2.3 at N = 144/288.  Its h^2
+    Richardson extrapolate of N = 144/288 meets the consistent N = 288 model
+    within 2.9e-5 (7.9e-5 at speed): one model, two rates of convergence.
+    """
+    ref = EXACT_0 if ob == 0.0 else EXACT_FLUX_100
+    fp, fc = freqs_printed[ob], freqs[ob]
+    ep = {N: rel(fp[N], ref) for N in fp}
+    assert ep[72].max() > 40 * rel(fc[72], ref).max()
+    assert ep[72].max() > 4e-3 and ep[144].max() > 7e-4         # the printed (4.37) misses 0.1 %
+    order = np.log2(ep[144] / ep[288])
+    assert order.min() > 1.9 and np.median(order) < 2.5
+    r = (4 * fp[288] - fp[144]) / 3
+    assert rel(r, fc[288]).max() < 1e-4
 
 
 def test_rotation_effect_matches_table_5_1(freqs):

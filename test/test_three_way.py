@@ -5,8 +5,8 @@ boundary-value problem solved with exponentials (model/exact.py), the Fourier
 Galerkin model (model/galerkin.py) and curved-beam finite elements from the
 energies (model/fem.py).  Tolerances come from their known convergence:
 Galerkin n = 40 is within 4.5e-4 of the exact frequencies (algebraic
-convergence, ~n^-2, because of the point contact), FEM N = 144 within 7.2e-4
-at rest and 1.2e-3 at omega_bar = 100 (O(h^2), model/fem.py docstring).
+convergence, ~n^-2, because of the point contact), FEM N = 144 within 7e-6
+at rest and 7.3e-6 at omega_bar = 100 (h^3.5 at these meshes, model/fem.py docstring).
 Expensive results are computed once per module.
 """
 import json
@@ -62,8 +62,9 @@ def test_three_methods_agree(omega_bar):
     # Galerkin n = 40: observed <= 4.5e-4 at both speeds (incl. the 2e-4 axial-jump offset of
     # mode 3 at omega_bar = 100, model/exact.py); tolerance 1e-3
     assert np.max(np.abs(eg)) < 1e-3
-    # FEM N = 144: 0.072 % at rest, 0.12 % at omega_bar = 100; tolerance 0.15 %
-    assert np.max(np.abs(ef)) < 1.5e-3
+    # FEM N = 144: 6.8e-6 at rest, 2.0e-4 at omega_bar = 100 against the printed-(5.6) exact
+    # solution (the FE model contains the momentum flux: 7.3e-6 against that one); 2.5e-4
+    assert np.max(np.abs(ef)) < (2e-5 if omega_bar == 0.0 else 2.5e-4)
     for m in c['modes']:
         assert m['rel_error_galerkin'] == pytest.approx((m['galerkin'] - m['exact']) / m['exact'], rel=1e-12)
     if omega_bar == 0.0:
@@ -88,38 +89,38 @@ def test_compare_command_text(capsys):
     assert rc == 0 and len(out) == 5 and out[2].split()[:2] == ['1', '8.3804']
 
 
-def _observed_order(omega_bar):
-    w72, w144, w288 = fem_w(omega_bar, 72), fem_w(omega_bar, 144), fem_w(omega_bar, 288)
-    return np.log2((w72 - w144) / (w144 - w288))
+def _errors(omega_bar, meshes=(72, 144, 288)):
+    we = exact_w(omega_bar, 'consistent')
+    return [np.abs(fem_w(omega_bar, n) / we - 1) for n in meshes]
 
 
 @pytest.mark.parametrize('omega_bar', [0.0, 100.0])
 def test_richardson_extrapolation_of_fem(omega_bar):
-    """(4 w_144 - w_72) / 3 assumes an h^2 error: it must beat N = 144 where that holds.
+    """(16 w_2N - w_N) / 15 removes the leading h^4 term: it must beat w_2N, and more so on finer meshes.
 
     The reference is the exact solution the FEM converges to (at omega_bar = 100 the one with
-    the momentum flux in (5.6), model/fem.py).  Where the observed order (N = 72/144/288) is
-    ~2 (2.16-2.5: the symmetric modes at rest, modes 1, 2, 4, 5 at speed) the extrapolate
-    is at least 2x closer (observed 2.25x-8x; an order of 2.5 leaves a larger remainder).
-    Modes converging faster (observed order 3-3.7) are over-corrected, so at omega_bar = 100
-    the *largest* error is not reduced (1.24e-3 vs 1.17e-3); at rest it is (4.6e-4 vs 7.2e-4).
+    the momentum flux in (5.6), model/fem.py), computed here to ~1e-8.  Measured largest
+    errors: N = 144 6.8e-6 / 7.3e-6, extrapolate of 72/144 2.4e-6; N = 288 7.7e-7 / 8.3e-7,
+    extrapolate of 144/288 4.0e-7 (per-mode orders of 2.2-3.9 leave the h^2 part of the
+    error in the remainder).
     """
     we = exact_w(omega_bar, 'consistent')
-    e144 = np.abs(fem_w(omega_bar, 144) / we - 1)
-    er = np.abs((4 * fem_w(omega_bar, 144) - fem_w(omega_bar, 72)) / 3 / we - 1)
-    p = _observed_order(omega_bar)
-    h2 = np.abs(p - 2.0) < 0.6
-    assert h2.sum() >= 4
-    assert np.all(er[h2] < e144[h2] / 2)
-    if omega_bar == 0.0:
-        assert er.max() < e144.max() and np.sqrt(np.mean(er ** 2)) < np.sqrt(np.mean(e144 ** 2))
+    e72, e144, e288 = _errors(omega_bar)
+    r1 = np.abs((16 * fem_w(omega_bar, 144) - fem_w(omega_bar, 72)) / 15 / we - 1)
+    r2 = np.abs((16 * fem_w(omega_bar, 288) - fem_w(omega_bar, 144)) / 15 / we - 1)
+    assert r1.max() < e144.max() / 2 and r2.max() < e288.max() / 1.5
+    assert np.sqrt(np.mean(r1 ** 2)) < np.sqrt(np.mean(e144 ** 2)) / 2
 
 
-def test_fem_converges_at_second_order_toward_exact():
+def test_fem_converges_faster_than_second_order_toward_exact():
+    """Every mode converges at least at O(h^2) (the issue's requirement), and at ~h^3.5 to N = 144.
+
+    Per-mode observed orders 72/144: 2.6-3.8; 144/288: 2.2-3.9 (largest error 3.6, 3.1).
+    """
     for ob in (0.0, 100.0):
-        we = exact_w(ob, 'consistent')
-        e = [np.abs(fem_w(ob, n) / we - 1) for n in (72, 144, 288)]
-        assert np.all(e[1] < e[0] / 3.5) and np.all(e[2] < e[1] / 3.5)   # >= order 1.8 everywhere
+        e72, e144, e288 = _errors(ob)
+        assert np.all(e144 < e72 / 6) and np.all(e288 < e144 / 4.2)    # per mode > 2.58, > 2.07
+        assert e72.max() / e144.max() > 10 and e144.max() / e288.max() > 7
 
 
 # ------------------------------------------------------------------ mode shapes

@@ -19,6 +19,33 @@ u = c psi (4.30), c = d T1 (4.36) with the static radial relation (4.37)
 (psi' = D psi, eq. 4.35) and the nodal DOFs (v_j, u_j, u'_j, v_j+1, u_j+1,
 u'_j+1) (4.38), u' = du/dphi.  So V is C0 and U is C1 between elements.
 
+The N0 in T1 (``static_relation``).  psi spans the kernel of
+D^2 (D^2 + 1)^2, which is exactly the set of static solutions of the
+*unprestressed* ring: with N0 = 0 in T1, every pair (v, u = T1 v) solves both
+static equations, the radial EI/a^4 (u'''' - v''') + EA/a^2 (u + v') = 0 and
+the tangential EI/a^4 (u''' - v'') - EA/a^2 (u' + v'') = 0 (their difference
+is -EI EA/a^6 D^2 (D^2 + 1)^2 v = 0).  In particular the rigid translation
+(u, v) = (cos phi, -sin phi), free of bending and membrane strain, lies in
+the element space.  With the hoop force in T1, as (4.37) prints it, the pairs
+solve the prestressed radial equation but not the tangential one (the
+prestressed ring's static solutions are not in span psi), and a translation
+comes out as u = r cos, v = -sin with r = (EI/a^4 + EA/a^2) /
+(EI/a^4 + EA/a^2 + N0/a^2) = 0.983 (0.981 at omega_bar = 100): nodal values of
+a translation interpolate with spurious membrane strain (5e-5 off at
+N = 72), and since EA/a^2 is 1.9e4 times EI/a^4 for this tire, that strain
+stiffens the element the way membrane locking does.  The default
+``static_relation='consistent'`` therefore writes N0 = 0 into T1 -- the
+prestress stays in the energy (4.42) -- and ``'printed'`` keeps (4.37) as
+printed for comparison.  Measured, largest error over the first 11 modes
+against the exact solution (omega_bar = 0 / 100):
+
+    N                      36              72              144
+    consistent (default)   7.8e-4/7.8e-4   8.5e-5/8.3e-5   6.8e-6/7.3e-6
+    printed (4.37)         3.4e-2/7.6e-2   4.2e-3/8.3e-3   7.2e-4/1.2e-3
+
+Both converge to the same limit (the h^2 Richardson extrapolate of the
+printed N = 144/288 meets the consistent N = 288 within 3e-5 / 8e-5).
+
 Precision.  The matrix of (4.39)-(4.41) has cond ~ theta0^-5 in the psi basis
 and the element matrices built from it, (4.44), lose digits by cancellation.
 Here the same function space (the solutions of y'''''' + 2 y'''' + y'' = 0) is
@@ -98,26 +125,32 @@ hybrid model at omega_bar = 100), just as its centre-fixed ring has at n = 0
 Results and comparison with the thesis
 --------------------------------------
 k = 18000 N/m (see :mod:`parameters`), m_s = 200 kg, m_w = 30 kg, thesis tire.
-Largest relative error over the first 11 modes against Table 5.1:
+Largest relative error over the first 11 modes (default consistent T1):
 
-    N              36       72       144      288      576
-    omega_bar=0    3.42 %   0.420 %  0.072 %  0.016 %  0.0055 %
-    omega_bar=100  7.56 %   0.845 %  0.133 %  0.039 %  0.027 %
+    N                          36       72       144      288      576
+    omega_bar=0,   exact       7.8e-4   8.5e-5   6.8e-6   7.7e-7   1.4e-7
+    omega_bar=0,   Table 5.1   7.8e-4   8.5e-5   4.8e-5   4.6e-5   4.6e-5
+    omega_bar=100, exact       7.8e-4   8.3e-5   7.3e-6   8.3e-7   1.4e-7
+    omega_bar=100, Table 5.1   9.1e-4   2.5e-4   2.7e-4   2.7e-4   2.7e-4
 
-The observed order of the largest error is 3.0, 2.5, 2.2, 2.05 at rest and
-3.2, 2.8, 2.3, 2.1 at omega_bar = 100 (per mode between 2.0 and 3.7): O(h^2)
-asymptotically, with an h^4 part that dominates at coarse meshes.  The
-Richardson extrapolate (4 w_2N - w_N)/3 of N = 72/144 has a largest error
-of 4.6e-4 at rest (mode 11; 7.2e-4 for N = 144), that of N = 144/288 of
-2.9e-5, and that of N = 288/576 agrees with an independent exact solution of
-chapter 5 (multiple shooting, see ``test/test_fem.py``) to 1.8e-6 -- the
-exact solution reproduces every printed digit of Table 5.1 at omega_bar = 0.
+("exact": the exact solution of chapter 5 the FE model converges to, at
+omega_bar = 100 the one with the momentum flux at the cut, below.)  Against
+Table 5.1 the error stops at the table's own rounding (4.6e-5: 8.380 for
+8.38039) at rest and at its printed-(5.6) mode 3 (2.7e-4) at speed.  The
+targets 0.5 % at N = 72 and 0.1 % at N = 144 are met with a margin of 20x
+and 4x against the table, 60x and 140x against the exact solution, at both
+speeds.  The frequencies at rest lie above the exact ones (conforming
+Rayleigh-Ritz); so do those at omega_bar = 100 here.
 
-At omega_bar = 100 the FE error is larger (backward travelling waves have
-higher wave numbers at a given frequency in the non-rotating frame): 0.85 %
-at N = 72 and 0.13 % at N = 144 against Table 5.1 (0.83 % / 0.12 % against
-the exact solution), i.e. 0.5 % / 0.1 % are reached at N = 72 / 144 at rest
-but only at N = 86 / 166 at omega_bar = 100.  Nothing is tuned.
+The observed order of the largest error is 3.2, 3.6, 3.1, 2.5 (N = 36 ...
+576) at both speeds, per mode 2.6-4.1 up to N = 144: an h^4 term leads on
+practical meshes.  From N = 288 on, modes 3-11 tend to order 2 (O(h^2)
+asymptotically, the C0 tangential field; modes 1-2 stay at ~3.9); below
+~1e-8 round-off takes over (N = 1152 gives errors of both signs).  The
+Richardson extrapolate for the leading term, (16 w_2N - w_N)/15, has a
+largest error of 2.4e-6 for N = 72/144 and 4.0e-7 for N = 144/288.
+Nothing is tuned: the only change from the thesis's element is N0 = 0 in
+T1, for the reason above.
 
 Momentum flux at the contact point.  The consistent Lagrangian contains, in
 the tangential balance across the contact node, the transport term
@@ -125,11 +158,10 @@ rho A omega_bar^2 V'' of D^2 V/Dt^2 (2.15); since V' jumps at the contact
 point (the tangential contact force), it adds -rho A a omega_bar^2 [V'] to
 the jump of the axial force.  The thesis's cut condition (5.6),
 N(-pi) - N(pi) = T_x, drops it (and (3.18)-(3.21) drop the corresponding
-integral).  The FE model converges to the exact solution *with* the flux:
-the Richardson extrapolate of N = 288/576 agrees with it to 4.9e-6, and with
-the exact solution of the printed (5.6) the frequencies differ only in mode
-3 (the horizontal hub mode): 134.4911 (flux) vs 134.5182 rad/s (printed
-5.6), -2.0e-4.  Table 5.1 itself prints 134.527; its omega_bar = 100 column
+integral).  The FE model converges to the exact solution *with* the flux
+(N = 576: 134.49113 rad/s in mode 3, the horizontal hub mode, 4e-8 from it),
+and the exact solution of the printed (5.6) differs from it only in mode 3:
+134.4911 (flux) vs 134.5182 rad/s (printed 5.6), -2.0e-4.  Table 5.1 itself prints 134.527; its omega_bar = 100 column
 differs from the exact solution of its own equations by up to 1.5e-4
 (mode 11: 1247.173 vs 1247.365), so the converged FE model differs from the
 printed omega_bar = 100 column by at most 2.7e-4 (mode 3).  The mode-shape
@@ -146,15 +178,23 @@ the second and the third natural frequencies"); its first value, 9.4886 at
 N = 72, is sqrt(k/m_s) = 9.4868 (a sprung mass on an immobile hub), 13 %
 above the exact 8.380 (the "maximum deviation of about 13 %" of sec. 5.3).
 Its remaining values follow the exact modes 4-12 alternately: the symmetric
-ones (X_u = 0; 282, 583, 875, 1167, 1465 rad/s) within 1.2 % (N = 72:
-280.27 / 587.22 / 877.13 / 1176.07 / 1469.24 against 282.97 / 583.98 /
-877.96 / 1172.20 / 1471.72 here), the antisymmetric ones (Z_u = Z_s = 0;
+ones (X_u = 0; 282, 583, 875, 1167, 1464 rad/s) within 0.9 % (N = 72:
+280.27 / 587.22 / 877.13 / 1176.07 / 1469.24 against 282.23 / 582.41 /
+875.14 / 1167.38 / 1463.81 here), the antisymmetric ones (Z_u = Z_s = 0;
 424, 716, 1003, 1294) 2-9 % low (388.16 / 673.99 / 982.98 / 1251.80 against
-424.54 / 716.49 / 1004.67 / 1296.53).  Table 4.4 is withheld.
+424.47 / 716.06 / 1003.39 / 1293.61).  With T1 as printed the picture is the
+same (282.97 / 583.98 / 877.96 / 1172.20 / 1471.72 and 424.54 / 716.49 /
+1004.67 / 1296.53): the thesis's table is not explained by its T1 either.
+Table 4.4 is withheld.
 
 Thesis typos corrected here
 ---------------------------
 * (4.39) cites "(3.35)" for the derivative matrix; (4.35) is meant.
+* (4.37) puts the hoop force N0 into T1; the psi basis holds the static
+  solutions of the ring without prestress, so T1 is consistent with it only
+  for N0 = 0 (see "The N0 in T1" above; ``static_relation='printed'`` keeps
+  the printed form).  This is a correction of the element, not a typo, and
+  is the reason the FE model here meets 0.5 % / 0.1 % at N = 72 / 144.
 * (4.41) and (4.44)-(4.46) write Psi for psi.
 * (2.4) and the first line of (3.6) print rho A (v' + 2 omega_bar u' ...)
   with a single dot; the inertia term is the acceleration (as in 2.12).
@@ -184,7 +224,7 @@ import scipy.linalg
 
 from .parameters import HybridParameters, TireParameters
 
-__all__ = ['DofMap', 'FEModel', 'ModeShapes', 'element_matrices', 'assemble', 'eigenvalues',
+__all__ = ['STATIC_RELATIONS', 'DofMap', 'FEModel', 'ModeShapes', 'element_matrices', 'assemble', 'eigenvalues',
            'natural_frequencies', 'mode_shapes', 'interpolate', 'TABLE_5_1']
 
 #: Exact natural frequencies of Table 5.1 (rad/s), first 11 modes, by omega_bar.
@@ -194,6 +234,11 @@ TABLE_5_1 = {
     100.0: (8.471, 54.726, 134.527, 283.939, 416.789, 542.085, 682.278, 822.770, 946.861,
             1096.160, 1247.173),
 }
+
+#: The u-v relation T1 (4.37) of the shape functions: ``'consistent'`` (default)
+#: writes N0 = 0 into T1, the static relation of the ring whose static solutions
+#: the psi basis (4.33) is; ``'printed'`` is (4.37) with the hoop force N0(omega_bar).
+STATIC_RELATIONS = ('consistent', 'printed')
 
 _N_GAUSS = 16
 
@@ -209,7 +254,12 @@ def _companion(h: float) -> np.ndarray:
 
 
 def _t1_jet(tire: TireParameters, N0: float, h: float) -> np.ndarray:
-    """T1 of eq. (4.37) acting on scaled jets (column convention: J_u = T1 J_v)."""
+    """T1 of eq. (4.37) acting on scaled jets (column convention: J_u = T1 J_v).
+
+    ``N0`` is the prestress written into T1: 0 for the consistent static
+    relation, the hoop force N0(omega_bar) for (4.37) as printed (see
+    :data:`STATIC_RELATIONS`).
+    """
     a = tire.a
     ei, ea, n0 = tire.E * tire.I / a ** 4, tire.E * tire.A / a ** 2, N0 / a ** 2
     C = _companion(h)
@@ -253,8 +303,20 @@ def _element_basis(tire: TireParameters, N0: float, n_elements: int, xi: np.ndar
                   ddNu=Eu[:, 2] / h ** 2)
 
 
-def element_matrices(tire: TireParameters, omega_bar: float, n_elements: int) -> dict:
+def _shape_prestress(tire: TireParameters, omega_bar: float, static_relation: str) -> float:
+    """The N0 (N) that goes into T1 (4.37) for ``static_relation`` (see STATIC_RELATIONS)."""
+    if static_relation not in STATIC_RELATIONS:
+        raise ValueError(f'static_relation must be one of {STATIC_RELATIONS}, not {static_relation!r}')
+    return tire.N0(omega_bar) if static_relation == 'printed' else 0.0
+
+
+def element_matrices(tire: TireParameters, omega_bar: float, n_elements: int,
+                     static_relation: str = 'consistent') -> dict:
     """Matrices of one curved-beam element (all elements are identical), local DOFs (4.38).
+
+    ``static_relation`` chooses the u-v relation T1 of the shape functions
+    (:data:`STATIC_RELATIONS`); the prestress energy N0 u'^2 of (4.42) is in K
+    either way.
 
     Returns a dict with (6 x 6) ``K`` (strain energy 4.42), ``M`` (ring inertia),
     ``S`` (the q'-q cross term of the kinetic energy; G_e = S - S^T), ``Q``
@@ -269,7 +331,7 @@ def element_matrices(tire: TireParameters, omega_bar: float, n_elements: int) ->
     EI, EA, N0 = tire.E * tire.I, tire.E * tire.A, tire.N0(omega_bar)
     h = math.pi / n_elements
     xg, wg = np.polynomial.legendre.leggauss(_N_GAUSS)
-    b = _element_basis(tire, N0, n_elements, xg)
+    b = _element_basis(tire, _shape_prestress(tire, omega_bar, static_relation), n_elements, xg)
     w = wg * h                                               # dphi weights
     ob = float(omega_bar)
 
@@ -324,6 +386,7 @@ class FEModel:
     suspension spring, ``-Q`` the omega_bar^2 terms of the kinetic energy
     (centrifugal / transport terms of eqs. 2.18-2.19).  ``G`` is the
     gyroscopic (Coriolis and transport) matrix, zero for omega_bar = 0.
+    ``static_relation`` is the T1 of the shape functions (:data:`STATIC_RELATIONS`).
     """
 
     params: HybridParameters
@@ -335,6 +398,7 @@ class FEModel:
     K_strain: np.ndarray
     Q: np.ndarray
     dofs: DofMap
+    static_relation: str = 'consistent'
 
 
 def _ring_dofs(n_elements: int) -> np.ndarray:
@@ -358,14 +422,15 @@ def _eliminate_hub(A: np.ndarray, nr: int) -> np.ndarray:
 
 
 def assemble(params: HybridParameters, n_elements: int = 72, *,
-             configuration: str = 'hybrid') -> FEModel:
+             configuration: str = 'hybrid', static_relation: str = 'consistent') -> FEModel:
     """Assemble the FE model of sec. 4.3 from the energies (4.42), (4.45).
 
     ``configuration='hybrid'`` (default): ring + hub (m_w) + sprung mass on k,
     contact constraint U(pi) = Z_u, V(pi) = X_u imposed exactly at node 0.
     ``configuration='center_fixed'``: the ring of chapter 2 about a fixed
     centre (no hub, no contact, no vehicle), for comparison with eqs. 2.10/2.22
-    (Tables 2.1, 2.3).
+    (Tables 2.1, 2.3).  ``static_relation``: the T1 of the shape functions,
+    ``'consistent'`` (default) or ``'printed'`` (:data:`STATIC_RELATIONS`).
     """
     if configuration not in ('hybrid', 'center_fixed'):
         raise ValueError("configuration must be 'hybrid' or 'center_fixed'")
@@ -374,7 +439,7 @@ def assemble(params: HybridParameters, n_elements: int = 72, *,
         raise ValueError('n_elements must be >= 3')
     tire, veh = params.tire, params.vehicle
     rA, a = tire.rho * tire.A, tire.a
-    el = element_matrices(tire, params.omega_bar, N)
+    el = element_matrices(tire, params.omega_bar, N, static_relation)
     nr = 3 * N
     hybrid = configuration == 'hybrid'
     nf = nr + 3 if hybrid else nr                  # full: ring, X_u, Z_u, Z_s
@@ -423,7 +488,7 @@ def assemble(params: HybridParameters, n_elements: int = 72, *,
     M, Ks, Q = sym(Mf), sym(Kf), sym(Qf)
     G = Sf - Sf.T
     return FEModel(params=params, n_elements=N, configuration=configuration, M=M, G=G,
-                   K=Ks - Q, K_strain=Ks, Q=Q, dofs=dofs)
+                   K=Ks - Q, K_strain=Ks, Q=Q, dofs=dofs, static_relation=static_relation)
 
 
 # --------------------------------------------------------------------------- eigen
@@ -526,7 +591,8 @@ def _oscillatory(lam: np.ndarray, rigid_tol: float):
 
 def natural_frequencies(params: HybridParameters | FEModel, n_elements: int = 72,
                         n_modes: int | None = None, *,
-                        configuration: str = 'hybrid') -> np.ndarray:
+                        configuration: str = 'hybrid',
+                        static_relation: str = 'consistent') -> np.ndarray:
     """Natural frequencies (rad/s) of the FE model, ascending, rigid-body zeros dropped.
 
     ``params`` may also be an assembled :class:`FEModel`.  ``n_modes`` returns
@@ -538,7 +604,7 @@ def natural_frequencies(params: HybridParameters | FEModel, n_elements: int = 72
     not reported.
     """
     model = params if isinstance(params, FEModel) else assemble(
-        params, n_elements, configuration=configuration)
+        params, n_elements, configuration=configuration, static_relation=static_relation)
     tol = 1e-7 * _omega_scale(model)
     if n_modes is None:
         lam, _ = _solve_dense(model, vectors=False)
@@ -583,7 +649,8 @@ def interpolate(model: FEModel, q: np.ndarray, points_per_element: int = 8):
     N = model.n_elements
     p = int(points_per_element)
     xi = -1.0 + 2.0 * np.arange(p) / p
-    b = _element_basis(model.params.tire, model.params.N0, N, xi)
+    b = _element_basis(model.params.tire, _shape_prestress(
+        model.params.tire, model.params.omega_bar, model.static_relation), N, xi)
     edofs = _ring_dofs(N)
     q = np.asarray(q)
     qe = q[edofs]                                                  # (N, 6, ...)
@@ -596,9 +663,11 @@ def interpolate(model: FEModel, q: np.ndarray, points_per_element: int = 8):
 
 
 def mode_shapes(params: HybridParameters | FEModel, n_elements: int = 72,
-                n_modes: int | None = 11, *, points_per_element: int = 1) -> ModeShapes:
+                n_modes: int | None = 11, *, points_per_element: int = 1,
+                static_relation: str = 'consistent') -> ModeShapes:
     """Natural frequencies and mode shapes (U, V on the ring, Z_u, X_u, Z_s) of the hybrid model."""
-    model = params if isinstance(params, FEModel) else assemble(params, n_elements)
+    model = params if isinstance(params, FEModel) else assemble(
+        params, n_elements, static_relation=static_relation)
     if model.configuration != 'hybrid':
         raise ValueError('mode_shapes needs the hybrid configuration')
     tol = 1e-7 * _omega_scale(model)
