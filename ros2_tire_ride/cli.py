@@ -108,6 +108,8 @@ def cmd_modes(args):
     if args.static_relation != 'consistent' and args.method != 'fem':
         raise ParameterError('--static-relation', 'applies to --method fem only')
     if args.damped:
+        if args.shapes:
+            raise ParameterError('--shapes', 'mode shapes are those of the undamped model; drop --damped')
         if args.method != 'galerkin':
             raise ParameterError('--damped', 'damped eigenvalues are computed with --method galerkin')
         lam = galerkin.damped_eigenvalues(p, args.harmonics)
@@ -130,6 +132,15 @@ def cmd_modes(args):
             data['elements'] = args.elements
             data['static_relation'] = args.static_relation
         text = '\n'.join(f'{i + 1:3d}  {x:.6f} rad/s' for i, x in enumerate(w))
+        if args.shapes:
+            from . import plots
+            k = plots.int_in_range(args.shape_modes, '--shape-modes', 1, min(30, w.size))
+            pts = plots.int_in_range(args.points, '--points', 3, 100001)
+            shapes = plots.mode_shapes(pu, args.method, k, args.harmonics, args.elements, pts,
+                                       static_relation=args.static_relation)
+            data['shapes'] = plots.shapes_json(shapes)
+            text += '\nmode shapes (max |U| = 1; --json for U(phi), V(phi)):\n'
+            text += '\n'.join(plots.shapes_text(shapes))
     _emit(args, data, text)
 
 
@@ -252,6 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="FE element's u-v relation T1: N0 = 0 (consistent) or eq. 4.37 as printed")
     p.add_argument('--omega-bar', type=float, default=0.0, help='tire angular velocity, rad/s')
     p.add_argument('--damped', action='store_true', help='damped eigenvalues (Table 6.1)')
+    p.add_argument('--shapes', action='store_true',
+                   help='add mode shapes: U, V on a phi grid, Z_u, X_u, Z_s (as tire-ride shapes)')
+    p.add_argument('--shape-modes', type=int, default=4, help='with --shapes: the first K modes (default 4)')
+    p.add_argument('--points', type=int, default=361,
+                   help='with --shapes: phi grid points on [-pi, pi] (FEM: at least this many)')
     p.set_defaults(func=cmd_modes)
 
     p = common(sub.add_parser('response', help='random-road mean squares (Table 6.2)'))

@@ -572,13 +572,15 @@ def galerkin_mode_shapes(p: HybridParameters, harmonics: int = 40, n_modes: int 
 
 
 def mode_shapes(p: HybridParameters, method: str = 'exact', n_modes: int = 4, harmonics: int = 40,
-                elements: int = 144, points: int = 361, axial_jump: str = 'printed') -> list[ModeShape]:
+                elements: int = 144, points: int = 361, axial_jump: str = 'printed',
+                static_relation: str = 'consistent') -> list[ModeShape]:
     """First ``n_modes`` undamped mode shapes by ``method``, max |U| = 1 with U = +1 there.
 
     exact and galerkin: on ``points`` equally spaced phi in [-pi, pi]; fem:
     on its nodes and equally spaced points inside the elements (at least
     ``points`` in all, plus phi = pi = the contact node again), maximum over
-    that grid.
+    that grid.  ``axial_jump``: exact solution only; ``static_relation``: FEM
+    only (``fem.STATIC_RELATIONS``).
     """
     pu = undamped(p)
     if method == 'exact':
@@ -599,7 +601,8 @@ def mode_shapes(p: HybridParameters, method: str = 'exact', n_modes: int = 4, ha
     if method == 'fem':
         from .model import fem
         ppe = max(1, math.ceil((points - 1) / elements))
-        ms = fem.mode_shapes(pu, n_elements=elements, n_modes=n_modes, points_per_element=ppe)
+        ms = fem.mode_shapes(pu, n_elements=elements, n_modes=n_modes, points_per_element=ppe,
+                             static_relation=static_relation)
         if ms.omega.size < n_modes:
             raise ParameterError('--modes', f'fem with {elements} elements has only {ms.omega.size} modes')
         phi = np.append(ms.phi, math.pi)
@@ -885,15 +888,16 @@ def _float_list(text: str, name: str) -> list[float]:
     return vals
 
 
-def _int_range(value: int, name: str, lo: int, hi: int) -> int:
+def int_in_range(value: int, name: str, lo: int, hi: int) -> int:
+    """``value`` as an int, or ParameterError naming ``name`` if outside [lo, hi]."""
     if value is None or not lo <= int(value) <= hi:
         raise ParameterError(name, f'{value!r} is outside the allowed range [{lo}, {hi}]')
     return int(value)
 
 
 def _check_harmonics_elements(args):
-    _int_range(args.harmonics, '--harmonics', 1, 200)
-    _int_range(args.elements, '--elements', 12, 4000)
+    int_in_range(args.harmonics, '--harmonics', 1, 200)
+    int_in_range(args.elements, '--elements', 12, 4000)
 
 
 def _emit(args, data: dict, text: str):
@@ -907,7 +911,7 @@ def cmd_compare(args):
     p = _params(args)
     ob = _omega_bar_ok(p, args.omega_bar, '--omega-bar')
     _check_harmonics_elements(args)
-    _int_range(args.modes, '--modes', 1, 30)
+    int_in_range(args.modes, '--modes', 1, 30)
     data = compare_frequencies(p.with_omega_bar(ob), args.modes, args.harmonics, args.elements,
                                args.axial_jump)
     rows = [f'omega_bar = {ob:g} rad/s; Galerkin n = {args.harmonics}, FEM N = {args.elements}, '
@@ -919,6 +923,23 @@ def cmd_compare(args):
     _emit(args, data, '\n'.join(rows))
 
 
+def shapes_json(shapes: list[ModeShape]) -> dict:
+    """JSON of mode shapes (``tire-ride shapes``, ``tire-ride modes --shapes``): a common phi grid
+    (rad, phi = pi at the road) and per mode omega, U, V (as [re, im]), Z_u, X_u, Z_s."""
+    return {'normalization': 'max |U| = 1, U = +1 there', 'time_dependence': 'exp(+j omega t)',
+            'phi': shapes[0].phi, 'modes': [s.to_json(i + 1) for i, s in enumerate(shapes)]}
+
+
+def shapes_text(shapes: list[ModeShape]) -> list[str]:
+    """One line per mode: omega and the hub and body amplitudes (Z_u, X_u, Z_s, Z_s/Z_u)."""
+    text = []
+    for i, s in enumerate(shapes):
+        ratio = _c(s.Z_s / s.Z_u) if abs(s.Z_u) > 1e-9 else 'n/a (Z_u = 0)'
+        text.append(f'{i + 1:3d} omega = {s.omega:10.4f} rad/s  Z_u = {_c(s.Z_u)}  X_u = {_c(s.X_u)}  '
+                    f'Z_s = {_c(s.Z_s)}  Z_s/Z_u = {ratio}')
+    return text
+
+
 def cmd_shapes(args):
     p = _params(args)
     ob = _omega_bar_ok(p, args.omega_bar, '--omega-bar')
@@ -928,14 +949,12 @@ def cmd_shapes(args):
         raise ParameterError('--harmonics', 'applies to --method galerkin only')
     if args.elements is not None and args.method != 'fem':
         raise ParameterError('--elements', 'applies to --method fem only')
-    n = _int_range(40 if args.harmonics is None else args.harmonics, '--harmonics', 1, 200)
-    ne = _int_range(144 if args.elements is None else args.elements, '--elements', 12, 4000)
-    k = _int_range(args.modes, '--modes', 1, 30)
-    pts = _int_range(args.points, '--points', 3, 100001)
+    n = int_in_range(40 if args.harmonics is None else args.harmonics, '--harmonics', 1, 200)
+    ne = int_in_range(144 if args.elements is None else args.elements, '--elements', 12, 4000)
+    k = int_in_range(args.modes, '--modes', 1, 30)
+    pts = int_in_range(args.points, '--points', 3, 100001)
     shapes = mode_shapes(p.with_omega_bar(ob), args.method, k, n, ne, pts, args.axial_jump)
-    data = {'method': args.method, 'omega_bar': ob, 'normalization': 'max |U| = 1, U = +1 there',
-            'time_dependence': 'exp(+j omega t)', 'phi': shapes[0].phi,
-            'modes': [s.to_json(i + 1) for i, s in enumerate(shapes)]}
+    data = {'method': args.method, 'omega_bar': ob, **shapes_json(shapes)}
     if args.method == 'galerkin':
         data['harmonics'] = n
     if args.method == 'fem':
@@ -943,11 +962,7 @@ def cmd_shapes(args):
     if args.method == 'exact':
         data['axial_jump'] = args.axial_jump
     text = [f'{args.method} mode shapes, omega_bar = {ob:g} rad/s (max |U| = 1); '
-            'use --json for U(phi), V(phi)']
-    for i, s in enumerate(shapes):
-        ratio = _c(s.Z_s / s.Z_u) if abs(s.Z_u) > 1e-9 else 'n/a (Z_u = 0)'
-        text.append(f'{i + 1:3d} omega = {s.omega:10.4f} rad/s  Z_u = {_c(s.Z_u)}  X_u = {_c(s.X_u)}  '
-                    f'Z_s = {_c(s.Z_s)}  Z_s/Z_u = {ratio}')
+            'use --json for U(phi), V(phi)'] + shapes_text(shapes)
     _emit(args, data, '\n'.join(text))
 
 
@@ -958,42 +973,42 @@ def _figure_from_args(args) -> FigureData:
         ob = _float_list(args.omega_bars, '--omega-bars') if args.omega_bars else None
         if ob is not None:
             ob = [_omega_bar_ok(p, w, '--omega-bars') for w in ob]
-        nmax = _int_range(args.max_n, '--max-n', 0, 40)
+        nmax = int_in_range(args.max_n, '--max-n', 0, 40)
         return ring_bifurcation_data(p.tire, ob, range(nmax + 1), args.split)
     if name == 'galerkin-convergence':
         p = _params(args)
         ob = _omega_bar_ok(p, args.omega_bar, '--omega-bar')
-        nmax = _int_range(args.max_harmonics, '--max-harmonics', 1, 100)
-        k = _int_range(args.modes, '--modes', 1, 30)
+        nmax = int_in_range(args.max_harmonics, '--max-harmonics', 1, 100)
+        k = int_in_range(args.modes, '--modes', 1, 30)
         return galerkin_convergence_data(p.with_omega_bar(ob), range(1, nmax + 1), k, args.reference,
                                          args.axial_jump)
     if name == 'campbell':
         p = _params(args)
         _check_harmonics_elements(args)
         ob = [_omega_bar_ok(p, w, '--omega-bars') for w in _float_list(args.omega_bars, '--omega-bars')]
-        k = _int_range(args.modes, '--modes', 1, 30)
+        k = int_in_range(args.modes, '--modes', 1, 30)
         return campbell_data(p, args.method, ob, k, args.harmonics, args.elements, args.axial_jump)
     if name == 'method-comparison':
         p = _params(args)
         _check_harmonics_elements(args)
         ob = [_omega_bar_ok(p, w, '--omega-bars') for w in _float_list(args.omega_bars, '--omega-bars')]
-        k = _int_range(args.modes, '--modes', 1, 30)
+        k = int_in_range(args.modes, '--modes', 1, 30)
         return method_comparison_data(p, ob, k, args.harmonics, args.elements, args.axial_jump)
     if name == 'mode-shapes':
         p = _params(args)
         _check_harmonics_elements(args)
         ob = _omega_bar_ok(p, args.omega_bar, '--omega-bar')
-        k = _int_range(args.modes, '--modes', 1, 12)
+        k = int_in_range(args.modes, '--modes', 1, 12)
         return mode_shapes_data(p.with_omega_bar(ob), args.method, k, args.harmonics, args.elements,
                                 args.axial_jump)
     if name == 'response-psd':
         p = _params(args)
-        _int_range(args.harmonics, '--harmonics', 1, 200)
+        int_in_range(args.harmonics, '--harmonics', 1, 200)
         ob = _float_list(args.omega_bars, '--omega-bars')
         if args.eta is not None and not (math.isfinite(args.eta) and args.eta >= 0):
             raise ParameterError('--eta', f'{args.eta!r} must be a finite number >= 0 (s)')
         return response_psd_data(p, args.signal, ob, args.units, args.convention, args.harmonics, args.eta,
-                                 args.road, _int_range(args.points, '--points', 50, 200000))
+                                 args.road, int_in_range(args.points, '--points', 50, 200000))
     if name == 'comfort-spectra':
         p = _params(args)
         speeds = _float_list(args.speeds, '--speeds')
@@ -1019,7 +1034,7 @@ def cmd_plot(args):
     out = _check_out(args.out)
     if out is None and not args.json:
         raise ParameterError('--out', 'give the image file to write (FILE.png) or --json for the data')
-    _int_range(args.dpi, '--dpi', 10, 1200)
+    int_in_range(args.dpi, '--dpi', 10, 1200)
     fig = _figure_from_args(args)
     if out is not None:
         try:

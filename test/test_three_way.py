@@ -89,6 +89,25 @@ def test_compare_command_text(capsys):
     assert rc == 0 and len(out) == 5 and out[2].split()[:2] == ['1', '8.3804']
 
 
+@pytest.mark.parametrize('method, size', [('exact', []), ('galerkin', ['--harmonics', '10']),
+                                          ('fem', ['--elements', '36'])])
+def test_modes_shapes_option_matches_the_shapes_command(capsys, method, size):
+    """``modes --shapes`` adds the shapes of the listed frequencies, the same as ``tire-ride shapes``."""
+    argv = ['--method', method, *size, '--omega-bar', '100', '--json']
+    assert cli.main(['modes', *argv, '--shapes', '--shape-modes', '3', '--points', '73']) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert cli.main(['shapes', *argv, '--modes', '3', '--points', '73']) == 0
+    ref = json.loads(capsys.readouterr().out)
+    sh = d['shapes']
+    assert len(sh['modes']) == 3 and sh['phi'] == pytest.approx(ref['phi'], abs=0)
+    for m, r, w in zip(sh['modes'], ref['modes'], d['frequencies_rad_s']):
+        assert m['omega_rad_s'] == pytest.approx(w, rel=1e-9) == r['omega_rad_s']
+        for key in ('U', 'V', 'Z_u', 'X_u', 'Z_s'):      # FEM: ARPACK's random start, ~1e-14
+            np.testing.assert_allclose(m[key], r[key], rtol=0, atol=1e-10)
+        U, V = np.array(m['U']), np.array(m['V'])
+        assert U[0] == pytest.approx(m['Z_u'], abs=1e-9) and V[-1] == pytest.approx(m['X_u'], abs=1e-9)
+
+
 def _errors(omega_bar, meshes=(72, 144, 288)):
     we = exact_w(omega_bar, 'consistent')
     return [np.abs(fem_w(omega_bar, n) / we - 1) for n in meshes]
