@@ -73,6 +73,20 @@ def test_three_methods_agree(omega_bar):
         assert np.all(eg > 0) and np.all(ef > 0)
 
 
+@pytest.mark.parametrize('omega_bar', [25.0, 50.0, 150.0, 300.0])
+def test_exact_and_fem_agree_at_other_speeds(omega_bar):
+    """Between and beyond the tabulated speeds: exact (consistent jump) vs FEM N = 144 and its
+    h^4 Richardson extrapolate with N = 72.  Measured 6.3e-6..1.1e-5 and 1.8e-6..3.1e-6; the
+    tolerances 2e-5 / 5e-6 are 25x / 100x inside the 5e-4 asked of the exact solution."""
+    p = params(omega_bar)
+    we = exact.natural_frequencies(p, n_modes=11, axial_jump='consistent', seeds='galerkin')
+    w144 = fem.natural_frequencies(p, 144, n_modes=11)
+    w72 = fem.natural_frequencies(p, 72, n_modes=11)
+    assert we.size == w144.size == 11
+    assert np.abs(w144 / we - 1).max() < 2e-5
+    assert np.abs((16 * w144 - w72) / 15 / we - 1).max() < 5e-6
+
+
 def test_compare_command_json(capsys):
     rc = cli.main(['compare', '--omega-bar', '100', '--json'])
     data = json.loads(capsys.readouterr().out)
