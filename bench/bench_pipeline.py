@@ -23,9 +23,12 @@ What is printed
   computes the output at t when the road sample stamped t (the first at or
   after t) arrives, and publishes it at once.
   - ``probe(force) - stamp``: probe receive wall time minus the stamp.  In
-    real-time mode the road sample stamped t is due at wall time t, but the
-    publisher publishes in batches every 5 ms (its ``TICK_S``), so this and
-    the next include up to 5 ms of the publisher's batching delay.
+    real-time mode the road sample stamped t is due at wall time t; the
+    publisher publishes in batches every 5 ms (its ``TICK_S``), phased so
+    that each batch ends with the sample at a multiple of 5 ms, the stamp of
+    an output (the node's outputs are on the absolute 5 ms grid).  With
+    another ``--publisher-tick`` than 1 / publish_rate this and the next
+    include up to one tick of batching delay.
   - ``pub(force) - stamp``: the same from the force's DDS source timestamp
     (rmw MessageInfo, taken by the hybrid node's writer): road-stamp to
     force-publish, literally.
@@ -42,8 +45,8 @@ What is printed
   knows the publisher's sample index k: road samples published (k_last + 1),
   received by the probe (and which indices are missing), received by the
   hybrid node (its ``samples`` counter, diagnostic_msgs KeyValue on
-  /diagnostics) against those published since the node's first sample (the
-  stamp of its first ride/state output, emitted at its first sample).
+  /diagnostics) against those published since the node's first sample (its
+  ``run_start_ns`` KeyValue: the stamp of the sample that started its run).
   Samples published before the subscribers matched the new publisher (DDS
   discovery, volatile durability) are reported separately, not as losses.
   ride/state outputs: expected from the stamps (200 Hz grid) and from the
@@ -303,8 +306,8 @@ def loss_report(probe, rate, final_diag, publish_rate):
         ok = False
     else:
         samples = int(final_diag['samples'])
-        if probe.state:
-            k_node = int(round((min(s[1] for s in probe.state) - t_k0) * rate))
+        if 'run_start_ns' in final_diag:
+            k_node = int(round((int(final_diag['run_start_ns']) * 1e-9 - t_k0) * rate))
             exp = k_last - k_node + 1
             lines.append(f'  hybrid node received {samples} of {exp} published since its first sample '
                          f'(index {k_node}): {exp - samples} lost; node counters: gaps {final_diag.get("gaps")}, '
@@ -312,7 +315,7 @@ def loss_report(probe, rate, final_diag, publish_rate):
                          f'{final_diag.get("dropped_backwards")} backwards, resets {final_diag.get("resets")}')
             ok = ok and exp == samples
         else:
-            lines.append(f'  hybrid node received {samples} (no ride/state reached the probe)')
+            lines.append(f"  hybrid node received {samples} (its diagnostics carry no run_start_ns)")
             ok = False
     if probe.state:
         st = np.array(sorted(s[1] for s in probe.state))

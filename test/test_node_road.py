@@ -70,6 +70,37 @@ def test_content_matches_offline_road_and_rate(road_node):
     assert all(math.isfinite(k.elevation) for k in m) and m[0].header.frame_id == 'road'
 
 
+def test_samples_at_the_period_multiples_leave_when_due(ros):
+    """On the system clock the bursts are phased so that the sample at each multiple of
+    publish_period (5 ms, the hybrid node's output grid) goes out on its own as soon as it is due,
+    while the samples in between wait for the burst one sample period before the next multiple.
+
+    Measured as probe receive time minus stamp (this includes the probe's executor, ~0.1-0.5 ms):
+    medians ~0.5 ms at the multiples, ~3.5 ms one sample after them (published 4 ms after the
+    multiple, 3 ms after they are due).  A burst at an arbitrary phase cannot give both.
+    """
+    proc = NodeProcess('road_profile_publisher')
+    probe = Probe('road_phase_probe')
+    got = []
+    probe.node.create_subscription(
+        RoadProfile, ROAD_TOPIC,
+        lambda m: got.append((time.time_ns(), m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)), STREAM_QOS)
+    try:
+        assert probe.spin_until(lambda: len(got) > 200, 20.0), proc.output()
+        n0 = len(got)
+        probe.spin_for(2.0)
+        recv, stamp = np.array(got[n0:], dtype=np.int64).T
+    finally:
+        probe.destroy()
+        assert proc.stop() == 0, proc.output()
+    delay_ms = (recv - stamp) * 1e-6
+    phase = (stamp // 1_000_000) % 5                       # ms past a multiple of 5 ms
+    assert np.all(stamp % 1_000_000 == 0)                  # the grid sits on whole ms of ROS time
+    at_multiple, after = np.median(delay_ms[phase == 0]), np.median(delay_ms[phase == 1])
+    assert at_multiple < 1.5, at_multiple
+    assert 2.5 < after < 4.5, after
+
+
 def test_bad_yaml_value_exits_with_the_parameter_name(ros, tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text(CONFIG.read_text().replace('speed: 19.2', 'speed: -4.0'))

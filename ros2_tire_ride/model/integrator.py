@@ -9,7 +9,14 @@ bit-for-bit the same outputs.
   cubic Hermite interpolant of (Z_r, dZ_r/dt) at both samples; the modal model
   is advanced with its exact discretization for that interpolant
   (:class:`~ros2_tire_ride.model.modal.DiscreteModalModel`).  Outputs are
-  produced every ``integration_rate / publish_rate`` steps.
+  produced every ``integration_rate / publish_rate`` steps, on the knots at
+  (or, for stamps off the integration grid, the last knot before) the multiples of
+  the output period 1 / ``publish_rate`` in absolute time (ROS time for
+  :meth:`push_ns`, ``t`` itself for :meth:`push`).  So the output stamps
+  do not depend on when a run started: several nodes fed the same clock
+  (four corners of a vehicle) publish on exactly the same stamps, and a road
+  source that sends each output-grid sample as soon as it is due gets the
+  forces for it without waiting (see ``road_profile_publisher``).
 * Start and reset: the state starts in static equilibrium on the current
   road elevation (z_i = -beta_i u / lambda_i).
 * Bad samples: non-finite values and stamps that do not increase are dropped
@@ -26,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -85,6 +93,7 @@ class RideIntegrator:
                              f'model.integration_rate = {integration_rate:g} Hz')
         self.h = 1.0 / float(integration_rate)
         self.decimation = int(round(ratio))
+        self._rate = Fraction(float(integration_rate))      # exact, for the output phase
         self.max_gap = float(max_gap)
         self.counters = IntegratorCounters()
         self._install(model)
@@ -94,6 +103,7 @@ class RideIntegrator:
         self._z = None            # modal state at the current knot
         self._u = (0.0, 0.0)      # road (elevation, rate) at the current knot
         self._origin_ns = None    # first stamp seen by push_ns
+        self._phase = 0           # knot k is an output knot if (k + phase) % decimation == 0
         self._nominal_dt = None   # smallest sample spacing seen (the road's period), s
 
     def _install(self, model: HybridModel):
@@ -114,8 +124,30 @@ class RideIntegrator:
         m = self.model.modal
         return -m.beta * u / m.lam
 
+    def _output_phase(self, t0: float) -> int:
+        """Phase of the output knots for a grid starting at ``t0`` (s, relative to push_ns's origin).
+
+        Knot k sits at absolute time T = T0 + k h, i.e. at index q + k of the
+        absolute integration grid, q = T0 / h.  The output knots are those at,
+        or the last before, a multiple of the output period (decimation x h):
+        ceil(q + k) % decimation == 0, i.e. (k + ceil(q)) % decimation == 0.
+        Integer arithmetic on the ns stamp (q reaches 4e12 for wall-clock
+        stamps), with 1e-3 h of slack for stamps rounded to the ns.
+        """
+        t0_abs_ns = (self._origin_ns or 0) + int(round(t0 * 1e9))
+        n, d = self._rate.numerator, self._rate.denominator
+        den = d * 10 ** 12                          # q - 1e-3 = (T0 n 1e3 - d 1e9) / den
+        q_ceil = -(-(t0_abs_ns * n * 1000 - d * 10 ** 9) // den)
+        return q_ceil % self.decimation
+
+    @property
+    def run_start_ns(self) -> int | None:
+        """Stamp (ns, push_ns's time base) of the sample that started the current run."""
+        return None if self._t0 is None else (self._origin_ns or 0) + int(round(self._t0 * 1e9))
+
     def _restart(self, s: _Road):
         self._t0, self._k = s.t, 0
+        self._phase = self._output_phase(s.t)
         self._z = self._equilibrium(s.z)
         self._u = (s.z, s.zd)
         self._prev = s
@@ -199,7 +231,7 @@ class RideIntegrator:
                    + (-6 * a2 + 6 * a) * s.z + (3 * a2 - 2 * a) * span * s.zd) / span
             z = d.phi * z + d.G0[:, 0] * u0 + d.G0[:, 1] * (h * ud0) + d.G1[:, 0] * u1 + d.G1[:, 1] * (h * ud1)
             u0, ud0 = u1, ud1
-            if (self._k + j) % self.decimation == 0:
+            if (self._k + j + self._phase) % self.decimation == 0:
                 udd = ((12 * a - 6) * z_prev + (6 * a - 4) * span * d_prev + (-12 * a + 6) * s.z
                        + (6 * a - 2) * span * s.zd) / (span * span)
                 y = d.output(z, u1, ud1, udd)
@@ -213,7 +245,7 @@ class RideIntegrator:
 
     def _emit_if_due(self, outs):
         """Output at a (re)start knot: the equilibrium state there."""
-        if self._k % self.decimation == 0:
+        if (self._k + self._phase) % self.decimation == 0:
             y = self.discrete.output(self._z, self._u[0], self._u[1], 0.0)
             outs.append(RideOutput(self._t0 + self._k * self.h, y, self._prev.v,
                                    self.model.params.omega_bar, self.names))

@@ -170,8 +170,11 @@ class HybridModelNode(Node):
         self.pub_state.publish(s)
 
     def _publish_diagnostics(self):
-        self.diagnostics.publish(self.integrator.counters.as_dict(),
-                                 {'model_speed': f'{self.integrator.model_speed:.6g}'})
+        integ = self.integrator
+        extra = {'model_speed': f'{integ.model_speed:.6g}'}
+        if integ.run_start_ns is not None:
+            extra['run_start_ns'] = str(integ.run_start_ns)
+        self.diagnostics.publish(integ.counters.as_dict(), extra)
 
     def destroy_node(self):
         if getattr(self, '_pool', None) is not None:

@@ -14,13 +14,28 @@ Otherwise samples are stamped on the node's clock (wall, or ``/clock`` from a
 bag player when ``use_sim_time`` is set); a clock that jumps back (bag loop)
 restarts the sample grid at the new time.
 
+Publishing loop.  Samples that are due go out in bursts every
+``publish_period`` of wall time.  On the system clock (no ``publish_clock``,
+no ``use_sim_time``) a pacing thread fires the bursts at ``ALIGN_S`` past
+the multiples of ``publish_period`` in ROS time, and once more one sample
+period before each multiple: the earlier burst sends the samples due by
+then, the one at the multiple only the sample stamped there (an rcl timer
+run by the executor woke 0.5-1 ms late here; a thread sleeping to an
+absolute deadline wakes within ~0.3 ms).  Under simulated time an rcl timer on the node's clock (or, with
+``publish_clock``, on the steady clock) drives the loop.  The hybrid-model node outputs on the
+same absolute grid (1 / ``model.publish_rate``, 5 ms by default, equal to the
+default ``publish_period``), so the sample each output is computed from
+leaves here as soon as it is due: road stamp to force publish is the
+transport and the model's work (about 1 ms), not the burst length.
+
 Runtime changes: ``speed`` (the distance keeps integrating), the road model,
 seed and band (the road is re-synthesized; the distance is kept).
 """
 from __future__ import annotations
 
-import math
+import threading
 import time
+from fractions import Fraction
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -38,6 +53,7 @@ ROAD_PARAMS = ('speed', 'road.model', 'road.seed', 'road.sample_rate', 'road.len
 ROAD_SHAPE = {'road.model', 'road.seed', 'road.length', 'road.n_min', 'road.n_max', 'road.events',
               'road.profile_csv', 'road.profile_mode', 'road.profile_interpolation'}
 TICK_S = 0.005           # wall period of the publishing loop
+ALIGN_S = 0.00005        # bursts fire this long after the multiples of the period (clock-read slack)
 CLOCK_START_S = 1.0      # simulated time of the first sample when driving /clock
 
 
@@ -68,8 +84,9 @@ class RoadProfilePublisher(Node):
             'frame_id', 'road', ParameterDescriptor(description='frame_id of road/profile')).value
         self.tick = self.declare_parameter(
             'publish_period', TICK_S, ParameterDescriptor(
-                description='wall period of the publishing loop: samples due are sent in bursts this long '
-                            '(smaller: lower latency, more CPU) [s]', read_only=True)).value
+                description='wall period of the publishing loop: samples due are sent in bursts this long, '
+                            'phased to its multiples on the system clock; 1 / model.publish_rate (or a divisor) '
+                            'sends each output sample when due [s]', read_only=True)).value
         self.wait_for_subscribers = self.declare_parameter(
             'wait_for_subscribers', 0, ParameterDescriptor(
                 description='hold the first sample (and /clock) until road/profile has this many '
@@ -89,7 +106,14 @@ class RoadProfilePublisher(Node):
         self.published = 0
         self.wall_start = time.monotonic()
         self.sim_now = CLOCK_START_S
-        self.timer = self.create_timer(self.tick, self._tick, clock=self._wall_clock())
+        self._lock = threading.Lock()     # the burst vs. parameter changes from the executor thread
+        self.timer = self._pacer = None
+        if self.publish_clock or self.get_parameter('use_sim_time').value:
+            self.timer = self.create_timer(self.tick, self._burst, clock=self._wall_clock())
+        else:
+            self._pacer = _Pacer(self.tick, ALIGN_S, self._burst, self.get_logger(),
+                                 lead=lambda: 1.0 / self.rate)
+            self._pacer.start()
         self.get_logger().info(
             f'road {self.params.values["road.model"]} seed {getattr(self.road, "seed", None)}, {self.rate:g} Hz, '
             f'speed {self.speed:g} m/s' + (f', driving /clock at {self.clock_rate:g}x' if self.publish_clock else ''))
@@ -111,6 +135,10 @@ class RoadProfilePublisher(Node):
             self._candidate_road = build_road(values)      # refuse what cannot be built, keep the old road
 
     def _apply(self, values, changed):
+        with self._lock:
+            self._apply_locked(values, changed)
+
+    def _apply_locked(self, values, changed):
         if changed & ROAD_SHAPE:
             road = getattr(self, '_candidate_road', None)
             self.road = road if road is not None else build_road(values)
@@ -121,7 +149,9 @@ class RoadProfilePublisher(Node):
         if 'road.sample_rate' in changed:
             self.rate = float(values['road.sample_rate'])
             if self.t_next is not None:     # new grid from the next sample on, no jump in time
-                self._origin_ns, self.k = int(round(self.t_next * 1e9)), 0
+                self._origin_ns += int(round(self.k * 1e9 / self._grid_rate))
+                self.k = 0
+            self._grid_rate = self.rate
 
     # ---- publishing
     def _now(self) -> float:
@@ -129,6 +159,16 @@ class RoadProfilePublisher(Node):
             wall = time.monotonic() - self.wall_start
             return CLOCK_START_S + self.clock_rate * wall
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _burst(self):
+        with self._lock:
+            self._tick()
+
+    def destroy_node(self):
+        pacer = getattr(self, '_pacer', None)      # None too when __init__ failed (bad parameter)
+        if pacer is not None:
+            pacer.stop()
+        return super().destroy_node()
 
     def _tick(self):
         if self.t_next is None and self.pub.get_subscription_count() < self.wait_for_subscribers:
@@ -140,9 +180,12 @@ class RoadProfilePublisher(Node):
         if self.t_next is None or now < self.t_next - 1.0:
             if self.t_next is not None:
                 self.get_logger().warning(f'clock jumped back to {now:.3f} s: restarting the sample grid')
-            start = CLOCK_START_S if self.publish_clock else math.ceil(now * rate) / rate
-            self._origin_ns, self.k = int(round(start * 1e9)), 0
-            self.t_next = start
+            if self.publish_clock:
+                self._origin_ns = int(round(CLOCK_START_S * 1e9))
+            else:                           # whole multiples of 1 / rate of ROS time, in integer ns
+                self._origin_ns = _grid_ceil_ns(self.get_clock().now().nanoseconds, rate)
+            self.k, self._grid_rate = 0, rate
+            self.t_next = self._origin_ns * 1e-9
         dt = 1.0 / rate
         max_batch = int(rate * 0.25) + 1       # never more than 0.25 s of samples per tick
         n = 0
@@ -167,6 +210,64 @@ class RoadProfilePublisher(Node):
             ns = self._origin_ns + int(round((self.k - 1) * 1e9 / rate))
             c.clock.sec, c.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
             self.clock_pub.publish(c)
+
+
+def _grid_ceil_ns(t_ns: int, rate: float) -> int:
+    """The first instant k / rate (integer k, absolute) at or after ``t_ns``, in integer ns."""
+    r = Fraction(rate)
+    k = -(-t_ns * r.numerator // (r.denominator * 10 ** 9))
+    return (k * r.denominator * 10 ** 9 + r.numerator // 2) // r.numerator
+
+
+class _Pacer(threading.Thread):
+    """Calls ``burst`` at ``offset`` (s) past every multiple of ``period`` (s) of the system clock,
+    and once more ``lead()`` seconds before each multiple (if 0 < lead() < period).
+
+    The extra call sends the samples due before the multiple, so the call at
+    the multiple has only the sample stamped there to send (see the module
+    doc).  Deadlines are served in order, a burst that runs past the next one
+    is followed by that one at once; more than a period behind, the pacer
+    resynchronises to the clock (the burst sends whatever is due).  An exception from
+    ``burst`` is logged (throttled) and the loop goes on; once rclpy has shut
+    down (publish raises) the thread ends.
+    """
+
+    def __init__(self, period: float, offset: float, burst, logger, lead=lambda: 0.0):
+        super().__init__(name='road_pacer', daemon=True)
+        self._period_ns, self._offset_ns = int(round(period * 1e9)), int(round(offset * 1e9))
+        self._burst, self._logger, self._lead = burst, logger, lead
+        self._halt = threading.Event()
+
+    def _next_deadline(self, t: int) -> int:
+        """The first deadline (ns, system clock) after ``t``."""
+        p, off = self._period_ns, self._offset_ns
+        base = t - (t - off) % p                     # last multiple + offset at or before t
+        lead = int(round(self._lead() * 1e9))
+        if 0 < lead < p and base + p - lead > t:
+            return base + p - lead
+        return base + p
+
+    def run(self):
+        import rclpy
+        deadline = self._next_deadline(time.time_ns())
+        while not self._halt.wait(max(0, deadline - time.time_ns()) * 1e-9):
+            try:
+                self._burst()
+            except Exception as exc:        # noqa: BLE001 - keep publishing; report it
+                if not rclpy.ok():
+                    break
+                self._logger.error(f'road burst failed: {exc!r}', throttle_duration_sec=5.0)
+            # the deadline after the one just served, at once if a long burst ran past it (its
+            # sample is due); more than a period behind, resynchronise to the clock
+            deadline = self._next_deadline(deadline)
+            now = time.time_ns()
+            if deadline < now - self._period_ns:
+                deadline = self._next_deadline(now)
+
+    def stop(self):
+        self._halt.set()
+        if self.is_alive() and threading.current_thread() is not self:
+            self.join(timeout=1.0)
 
 
 def main(args=None):
