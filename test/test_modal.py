@@ -102,11 +102,14 @@ def test_hermite_discretization_is_exact_for_cubic_input():
         del f
 
 
-def test_block_simulation_equals_stepping():
+@pytest.mark.parametrize('n', [3001, 257, 200, 2])
+def test_block_simulation_equals_stepping(n):
+    """The block-lifted simulator (with the Hermite u'' feedthrough folded into its output matrix)
+    against one step at a time: 46 blocks + a tail, exactly 4 blocks + 1 knot, too short for
+    blocks, two knots."""
     m = model(60.0)
     d = m.discretize(1 / 2000)
     rng = np.random.default_rng(3)
-    n = 3001
     u = np.cumsum(rng.standard_normal(n)) * 1e-4
     ud = np.gradient(u) * 2000
     z0 = (rng.standard_normal(m.modal.n_modes) + 1j * rng.standard_normal(m.modal.n_modes)) * 1e-3

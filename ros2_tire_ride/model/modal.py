@@ -309,6 +309,30 @@ class DiscreteModalModel:
         R = R.reshape(2 * L, r)
         return Y, np.ascontiguousarray(R.real), np.ascontiguousarray(R.imag), Rn, pw[L]
 
+    @cached_property
+    def _lifted_feedthrough(self):
+        """The lifted output matrix with the feedthrough D0 u + D1 u' + D2 u'' folded in.
+
+        u'' at knot k is the Hermite one at the end of step k-1 (see
+        :func:`hermite_second_derivative`), linear in the knots k and k-1:
+        h^2 u''_k = -6 u_k + 4 (h u'_k) + 6 u_{k-1} + 2 (h u'_{k-1}).  So the whole
+        output is one product with the block's knots, the knot before the
+        block (two extra rows) and the block's start state.
+        """
+        Y = self._lifted[0]
+        L, p, h = self.block, len(self.names), self.dt
+        same = np.stack([self.D0 - 6.0 * self.D2 / h ** 2, self.D1 / h + 4.0 * self.D2 / h ** 2])
+        prev = np.stack([6.0 * self.D2 / h ** 2, 2.0 * self.D2 / h ** 2])
+        F = Y[:2 * L].reshape(L, 2, L, p).copy()
+        P = np.zeros((2, L, p))
+        for jj in range(L):
+            F[jj, :, jj, :] += same
+            if jj:
+                F[jj - 1, :, jj, :] += prev
+            else:
+                P[:, 0, :] = prev
+        return np.vstack([F.reshape(2 * L, L * p), P.reshape(2, L * p), Y[2 * L:]])
+
     def step(self, z, u0, ud0, u1, ud1):
         """One step: z_{k+1} from z_k and the road (u, u') at both ends."""
         return self.phi * z + self.G0 @ np.array([u0, self.dt * ud0]) + self.G1 @ np.array([u1, self.dt * ud1])
@@ -329,8 +353,8 @@ class DiscreteModalModel:
         u = np.asarray(u, float)
         ud = np.asarray(ud, float)
         n = u.size
-        if udd is None:
-            udd = hermite_second_derivative(u, ud, self.dt)
+        # the default u'' is linear in the knots: its feedthrough is folded into the lifted product
+        fold = udd is None
         r = self.phi.size
         z = np.zeros(r, complex) if z0 is None else np.asarray(z0, complex)
         X = np.stack([u, self.dt * ud], axis=1)
@@ -340,8 +364,10 @@ class DiscreteModalModel:
         start = 0
         if nb >= 4:
             Y, Rr, Ri, Rn, phiL = self._lifted
-            p = len(self.names)
-            lhs_buf = np.empty((min(nb, self.CHUNK_BLOCKS), 2 * L + 2 * r))
+            if fold:
+                Y = self._lifted_feedthrough
+            p, c = len(self.names), 2 * L + (2 if fold else 0)      # c: first state column
+            lhs_buf = np.empty((min(nb, self.CHUNK_BLOCKS), c + 2 * r))
             # chunks of blocks keep the temporaries in cache (about 1.4x faster than one pass)
             for b0 in range(0, nb, self.CHUNK_BLOCKS):
                 b1 = min(b0 + self.CHUNK_BLOCKS, nb)
@@ -355,8 +381,10 @@ class DiscreteModalModel:
                     zb[1:, m], _ = scipy.signal.lfilter([1.0], [1.0, -phiL[m]], inc[:, m], zi=zi)
                 lhs = lhs_buf[:b1 - b0]
                 lhs[:, :2 * L] = Xb
-                lhs[:, 2 * L:2 * L + r] = zb[:-1].real
-                lhs[:, 2 * L + r:] = zb[:-1].imag
+                if fold:              # the knot before each block (block 0: knot 0, corrected below)
+                    lhs[:, 2 * L:c] = X[np.maximum(np.arange(b0, b1) * L - 1, 0)]
+                lhs[:, c:c + r] = zb[:-1].real
+                lhs[:, c + r:] = zb[:-1].imag
                 np.matmul(lhs, Y, out=y[b0 * L:b1 * L].reshape(b1 - b0, L * p))
                 z = zb[-1]
             start = nb * L
@@ -365,8 +393,19 @@ class DiscreteModalModel:
             y[k] = np.real(self.Cw @ z)
             if k + 1 < n:
                 z = self.phi * z + self.G0 @ X[k] + self.G1 @ X[k + 1]
-        # feedthrough of the road elevation, rate and acceleration: one small product
-        y += np.stack([u, ud, udd], axis=1) @ np.stack([self.D0, self.D1, self.D2])
+        D = np.stack([self.D0, self.D1, self.D2])
+        if not fold:
+            y += np.stack([u, ud, udd], axis=1) @ D
+            return y, z
+        if start:
+            # knot 0 took knot 0 as its predecessor: u'' = 6 ud_0 / h; the Hermite one is forward
+            if n > 1:
+                y[0] += (hermite_second_derivative(u[:2], ud[:2], self.dt)[0] - 6.0 * ud[0] / self.dt) * self.D2
+            lo = start - 1                    # the tail's u'' needs the knot before it
+            udd_t = hermite_second_derivative(u[lo:], ud[lo:], self.dt)[1:]
+        else:
+            udd_t = hermite_second_derivative(u, ud, self.dt)
+        y[start:] += np.stack([u[start:], ud[start:], udd_t], axis=1) @ D
         return y, z
 
 
