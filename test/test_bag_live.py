@@ -180,8 +180,10 @@ def replay(tmp_path_factory, live, probe):
         for topic in ('/ride/state', '/whatif/ride/state'):
             assert procs['rec'].wait_for(f'{topic}: 1 publisher(s) matched', 20), procs['rec'].output()
         t0 = time.monotonic()
+        # "matched" on the player's side does not mean every reader has discovered the player yet: a
+        # node that does so late loses the first samples (seen once in CI with 0.3 s: 991 of 23012)
         player = Proc(ride_bag_cmd('play', live, '--topics', '/road/profile', '--clock', '100', '-r', str(PLAY_RATE),
-                                   '--wait-for-subscribers', '3', '--delay', '0.3'), d / 'play.log')
+                                   '--wait-for-subscribers', '3', '--delay', '1.0'), d / 'play.log')
         procs['play'] = player
         assert player.wait(60) == 0, player.output()
         procs.pop('play').stop()
@@ -310,7 +312,9 @@ def test_replay_into_the_node_equals_bag_simulate(live, replay, tmp_path, capsys
     a, s = states_by_stamp(out), states_by_stamp(sim)
     common = sorted(set(a) & set(s))
     # the node saw every replayed sample: the same output stamps, all of them
-    assert set(a) == set(s) and len(common) == res.outputs, _node_counts(out)
+    assert set(a) == set(s) and len(common) == res.outputs, (
+        _node_counts(out), len(a), len(s), res.outputs,
+        [t * 1e-9 for t in sorted(set(s) - set(a))[:20]], [t * 1e-9 for t in sorted(set(a) - set(s))[:20]])
     d = max_abs_diff(a, s, common)
     rms = np.sqrt(np.mean(np.array([s[k][:6] for k in common]) ** 2, axis=0))
     rel = d[:6] / rms

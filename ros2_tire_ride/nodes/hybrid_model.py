@@ -3,7 +3,8 @@
 Subscribes ``road/profile`` and feeds each sample to a
 :class:`~ros2_tire_ride.model.integrator.RideIntegrator` (fixed-rate exact
 discretization of the truncated modal model, road interpolated by stamp).
-Publishes, every ``1 / model.publish_rate`` of road time and stamped with that
+Publishes, on the multiples of ``1 / model.publish_rate`` of ROS time (road
+stamps; the same stamps for every node on one clock) and stamped with that
 time: ``ride/contact_force`` (WrenchStamped: force.x = T_x, force.z = T_z,
 dynamic parts, N), ``ride/body_acceleration`` (AccelStamped: linear.z = a_s,
 m/s^2) and ``ride/state`` (RideState).

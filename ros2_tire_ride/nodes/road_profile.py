@@ -16,17 +16,19 @@ restarts the sample grid at the new time.
 
 Publishing loop.  Samples that are due go out in bursts every
 ``publish_period`` of wall time.  On the system clock (no ``publish_clock``,
-no ``use_sim_time``) a pacing thread fires the bursts at ``ALIGN_S`` past
-the multiples of ``publish_period`` in ROS time, and once more one sample
-period before each multiple: the earlier burst sends the samples due by
-then, the one at the multiple only the sample stamped there (an rcl timer
-run by the executor woke 0.5-1 ms late here; a thread sleeping to an
-absolute deadline wakes within ~0.3 ms).  Under simulated time an rcl timer on the node's clock (or, with
-``publish_clock``, on the steady clock) drives the loop.  The hybrid-model node outputs on the
-same absolute grid (1 / ``model.publish_rate``, 5 ms by default, equal to the
-default ``publish_period``), so the sample each output is computed from
-leaves here as soon as it is due: road stamp to force publish is the
-transport and the model's work (about 1 ms), not the burst length.
+no ``use_sim_time``) the samples sit on whole multiples of 1 / sample rate of
+ROS time, and a pacing thread fires the bursts at ``ALIGN_S`` past the
+multiples of ``publish_period``, and once more one sample period before each
+multiple: the earlier burst sends the samples due by then, the one at the
+multiple only the sample stamped there (an rcl timer run by the executor
+woke 0.5-1 ms late here; a thread sleeping to an absolute deadline wakes
+within ~0.3 ms).  Under simulated time an rcl timer on the node's clock (or,
+with ``publish_clock``, on the steady clock) drives the loop.  The
+hybrid-model node outputs on the same absolute grid (1 /
+``model.publish_rate``, 5 ms by default, equal to the default
+``publish_period``), so the sample each output is computed from leaves here
+as soon as it is due: road stamp to force publish is the transport and the
+model's work (p50 0.6 ms, ``bench/bench_pipeline.py``), not the burst length.
 
 Runtime changes: ``speed`` (the distance keeps integrating), the road model,
 seed and band (the road is re-synthesized; the distance is kept).
@@ -103,6 +105,7 @@ class RoadProfilePublisher(Node):
         self.distance = 0.0
         self.t_next = None        # time of the next sample, s
         self.k = 0
+        self._grid_rate = self.rate   # the rate the current grid (origin, k) was laid out with
         self.published = 0
         self.wall_start = time.monotonic()
         self.sim_now = CLOCK_START_S
