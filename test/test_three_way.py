@@ -226,18 +226,26 @@ def _corr(a, b):
 
 @pytest.mark.parametrize('omega_bar', [0.0, 100.0])
 def test_exact_fem_and_galerkin_shapes_coincide(omega_bar):
-    """U(phi) of exact vs FEM (on the FEM grid) and Galerkin: correlation > 0.999, same sign/phase."""
+    """U(phi) of exact vs FEM (on the FEM grid) and Galerkin: correlation > 0.999, same sign/phase.
+
+    FEM N = 144 against the exact solution (printed (5.6)): frequencies within 6.8e-6 (2.0e-4 for
+    mode 3 at omega_bar = 100, the momentum flux), the normalised shapes within 1.3e-3 of max |U|
+    (4e-4 at rest; linear interpolation of the exact shape onto the FE grid adds ~4e-4), the hub
+    amplitudes within 2.6e-4.  Tolerances 2-4x those.
+    """
     fe = shapes('fem', omega_bar)
     ga = shapes('galerkin', omega_bar)
     for i, f in enumerate(fe):
         e = exact.mode_shape(params(omega_bar), shapes('exact', omega_bar)[i].omega, f.phi, normalize=None)
-        assert f.omega == pytest.approx(e.omega, rel=1.5e-3)
+        assert f.omega == pytest.approx(e.omega, rel=2e-5 if (omega_bar == 0.0 or i != 2) else 3e-4)
         assert _corr(e.U, f.U) > 0.999 and _corr(e.V, f.V) > 0.999
         # after the common normalisation (U = +1 at the max of |U| with phi <= 0) the shapes
         # themselves agree, not only up to a complex factor
         ex = shapes('exact', omega_bar)[i]
-        assert np.max(np.abs(np.interp(f.phi, ex.phi, ex.U.real) - f.U.real)) < 0.01
-        assert abs(ex.X_u - f.X_u) < 0.01 and abs(ex.Z_u - f.Z_u) < 0.01
+        for part in (np.real, np.imag):
+            assert np.max(np.abs(np.interp(f.phi, ex.phi, part(ex.U)) - part(f.U))) < 3e-3
+            assert np.max(np.abs(np.interp(f.phi, ex.phi, part(ex.V)) - part(f.V))) < 3e-3
+        assert abs(ex.X_u - f.X_u) < 6e-4 and abs(ex.Z_u - f.Z_u) < 6e-4
         g = ga[i]
         assert _corr(ex.U, g.U) > 0.999 and _corr(ex.V, g.V) > 0.999
         assert np.max(np.abs(ex.U - g.U)) < 0.01 and np.max(np.abs(ex.V - g.V)) < 0.01
