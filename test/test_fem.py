@@ -20,7 +20,6 @@ Reference values
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -365,15 +364,6 @@ def test_rolling_mode():
     real = lam[np.abs(lam.imag) < 1e-8 * np.abs(lam).max()]
     assert real.size == 2 and np.allclose(real.real, [-real.real.max(), real.real.max()])
     assert 20.0 < real.real.max() < 100.0                          # divergence, ~32.5 1/s
-
-
-def test_timing_n144():
-    p = params(100.0)
-    fem.natural_frequencies(p, 36, 11)
-    t0 = time.perf_counter()
-    w = fem.natural_frequencies(p, 144, 11)
-    assert time.perf_counter() - t0 < 2.0
-    assert w.size == 11
 
 
 # ------------------------------------------------------------------ mode shapes

@@ -30,8 +30,8 @@ Formulation
   and ordering of the roots; ~1e-11 at a mode, 1e-4..1e-1 elsewhere) on an
   adaptive grid, and refines every local minimum by brentq on a centred
   difference (:func:`scan`, :func:`natural_frequencies`).  Seeded with the
-  Galerkin frequencies it takes ~0.2 s CPU for the 11 modes below 1320 rad/s;
-  the full scan (~1400 matrix evaluations) ~0.3 s.
+  Galerkin frequencies it takes ~0.12 s for the 11 modes below 1320 rad/s;
+  the full scan (~1400 matrix evaluations) ~0.23 s (``python -m bench.bench_solvers``).
 
 Spurious zeros
 --------------

@@ -107,7 +107,7 @@ definite.  For omega_bar > 0 the gyroscopic quadratic problem
 (``n_modes=None``): dense ``scipy.linalg.eigh`` / ``eig`` (after the symmetric
 Cholesky scaling L^-1 (.) L^-T of M).  The lowest ``n_modes``: sparse LU and
 ARPACK in shift-invert mode (``eigsh`` at sigma = -1, ``eigs`` at sigma = 0),
-0.05 s at N = 144 and insensitive to BLAS thread contention.
+0.03 s at N = 144 (``python -m bench.bench_solvers``) and insensitive to BLAS thread contention.
 
 Rigid-body and divergence modes.  At omega_bar = 0 the rolling mode
 (V = X_u = const, U = 0: the wheel rolls on the road without deforming) has
