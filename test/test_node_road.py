@@ -129,3 +129,26 @@ def test_events_and_profile_through_parameters(road_node, tmp_path):
     m = msgs[n0 + 100:]                       # after the change reached the publisher
     x = np.array([k.distance for k in m])
     np.testing.assert_allclose([k.elevation for k in m], road.evaluate(x)[0], rtol=0, atol=1e-15)
+
+
+def test_pacer_deadlines_and_grid_origin():
+    """The pacing thread's schedule (no ROS needed): 1 ms and 0 ms before each 5 ms multiple
+    (+ 50 us), in order, none skipped after a long burst; grid origins on whole sample periods."""
+    from ros2_tire_ride.nodes.road_profile import _grid_ceil_ns, _Pacer
+    pacer = _Pacer(0.005, 0.00005, burst=None, logger=None, lead=lambda: 0.001)
+    T = 1_797_000_000_000_000_000                  # a multiple of 5 ms of wall-clock ns
+    seq, t = [], T
+    for _ in range(6):
+        t = pacer._next_deadline(t)
+        seq.append(t - T)
+    assert seq == [50_000, 4_050_000, 5_050_000, 9_050_000, 10_050_000, 14_050_000]
+    # served in order: after the lead deadline comes the multiple, even if "now" is past it
+    assert pacer._next_deadline(T + 4_050_000) == T + 5_050_000
+    # no lead when the sample period is not shorter than the burst period
+    slow = _Pacer(0.005, 0.00005, burst=None, logger=None, lead=lambda: 0.01)
+    assert slow._next_deadline(T) == T + 50_000 and slow._next_deadline(T + 50_000) == T + 5_050_000
+    # the first sample at or after t, on whole multiples of 1 / rate (exact integers)
+    assert _grid_ceil_ns(T + 1, 1000.0) == T + 1_000_000
+    assert _grid_ceil_ns(T, 1000.0) == T
+    assert _grid_ceil_ns(T + 1, 3000.0) == T + 333_333                # 1/3 ms, rounded to the ns
+    assert _grid_ceil_ns(T + 333_334, 3000.0) == T + 666_667
