@@ -23,8 +23,9 @@ The N0 in T1 (``static_relation``).  psi spans the kernel of
 D^2 (D^2 + 1)^2, which is exactly the set of static solutions of the
 *unprestressed* ring: with N0 = 0 in T1, every pair (v, u = T1 v) solves both
 static equations, the radial EI/a^4 (u'''' - v''') + EA/a^2 (u + v') = 0 and
-the tangential EI/a^4 (u''' - v'') - EA/a^2 (u' + v'') = 0 (their difference
-is -EI EA/a^6 D^2 (D^2 + 1)^2 v = 0).  In particular the rigid translation
+the tangential EI/a^4 (u''' - v'') - EA/a^2 (u' + v'') = 0 (with u = T1 v
+its residual times EI/a^4 D^4 + EA/a^2 is -(EI/a^4)(EA/a^2) D^2 (D^2 + 1)^2 v,
+which vanishes on span psi).  In particular the rigid translation
 (u, v) = (cos phi, -sin phi), free of bending and membrane strain, lies in
 the element space.  With the hoop force in T1, as (4.37) prints it, the pairs
 solve the prestressed radial equation but not the tangential one (the
@@ -161,10 +162,11 @@ N(-pi) - N(pi) = T_x, drops it (and (3.18)-(3.21) drop the corresponding
 integral).  The FE model converges to the exact solution *with* the flux
 (N = 576: 134.49113 rad/s in mode 3, the horizontal hub mode, 4e-8 from it),
 and the exact solution of the printed (5.6) differs from it only in mode 3:
-134.4911 (flux) vs 134.5182 rad/s (printed 5.6), -2.0e-4.  Table 5.1 itself prints 134.527; its omega_bar = 100 column
-differs from the exact solution of its own equations by up to 1.5e-4
-(mode 11: 1247.173 vs 1247.365), so the converged FE model differs from the
-printed omega_bar = 100 column by at most 2.7e-4 (mode 3).  The mode-shape
+134.4911 (flux) vs 134.5182 rad/s (printed 5.6), -2.0e-4.  Table 5.1 itself
+prints 134.527; its omega_bar = 100 column differs from the exact solution
+of its own equations by up to 1.5e-4 (mode 11: 1247.173 vs 1247.365), so the
+converged FE model differs from the printed omega_bar = 100 column by at most
+2.7e-4 (mode 3).  The mode-shape
 captions of Figs. 5.10-5.13 agree with the FE (and exact) modes in their
 dominant components (|X_u| = 0.222 of mode 3, |Z_u| = 0.0346 of mode 4) but
 not in the small hub components (|X_u| of modes 2, 4, 5: 0.0075, 0.0062,
