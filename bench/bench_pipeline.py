@@ -24,11 +24,11 @@ What is printed
   after t) arrives, and publishes it at once.
   - ``probe(force) - stamp``: probe receive wall time minus the stamp.  In
     real-time mode the road sample stamped t is due at wall time t; the
-    publisher publishes in batches every 5 ms (its ``TICK_S``), phased so
-    that each batch ends with the sample at a multiple of 5 ms, the stamp of
-    an output (the node's outputs are on the absolute 5 ms grid).  With
-    another ``--publisher-tick`` than 1 / publish_rate this and the next
-    include up to one tick of batching delay.
+    publisher sends the samples due 1 ms before each multiple of 5 ms (its
+    ``TICK_S``) in one batch and the sample at the multiple, the stamp of an
+    output (the node's outputs are on the absolute 5 ms grid), alone as soon
+    as it is due.  With another ``--publisher-tick`` than 1 / publish_rate
+    this and the next include up to one tick of batching delay.
   - ``pub(force) - stamp``: the same from the force's DDS source timestamp
     (rmw MessageInfo, taken by the hybrid node's writer): road-stamp to
     force-publish, literally.
