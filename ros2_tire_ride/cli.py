@@ -145,7 +145,8 @@ def cmd_modes(args):
 
 
 # ------------------------------------------------------------------ response
-def _road_arg(text: str):
+def road_psd_option(text: str):
+    """The road PSD of a ``--road`` option: 'thesis' (eq. 6.16) or 'iso8608:A' .. 'iso8608:H'."""
     from .model.road import road_psd_from_model
     if text == 'thesis':
         return road_psd_from_model('thesis')
@@ -181,7 +182,7 @@ def response_mean_squares(p, model: str, convention: str, road, harmonics: int,
 
 def cmd_response(args):
     _, p = _params(args, args.omega_bar)
-    road = _road_arg(args.road)
+    road = road_psd_option(args.road)
     ms = response_mean_squares(p, args.model, args.convention, road, args.harmonics,
                                args.f_min, args.f_max)
     data = {'model': args.model, 'omega_bar': p.omega_bar, 'speed_m_s': p.speed,

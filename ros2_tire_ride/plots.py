@@ -701,15 +701,6 @@ def psd_grid(omega_min: float, omega_max: float, n_points: int, poles=()) -> np.
     return w
 
 
-def _road(text: str):
-    from .model.road import road_psd_from_model
-    if text == 'thesis':
-        return road_psd_from_model('thesis')
-    if text.lower().startswith('iso8608:') and len(text) == 9 and text[-1].upper() in 'ABCDEFGH':
-        return road_psd_from_model(text[-1].upper())
-    raise ParameterError('--road', f'{text!r} is not allowed; allowed: thesis, iso8608:A .. iso8608:H')
-
-
 def default_eta() -> float:
     """``tire.eta`` of config/ride.yaml (the damped tire of the node suite)."""
     from .cli import config_dir
@@ -776,7 +767,8 @@ def response_psd_data(p: HybridParameters, signal: str = 'T_z', omega_bars=(20.0
         tire = dataclasses.replace(p.tire, eta=eta)
     except ParameterError as exc:
         raise ParameterError('--eta', str(exc)) from None
-    psd_road = _road(road)
+    from .cli import road_psd_option
+    psd_road = road_psd_option(road)
     lo, hi = (float(b) for b in band_rad_s)
     hz = units == 'Hz'
     xl = 'frequency f (Hz)' if hz else 'frequency omega (rad/s)'
@@ -842,7 +834,8 @@ def comfort_spectra_data(p: HybridParameters, speeds=(12.8, 19.2, 32.0), eta: fl
     from .model import comfort, response
     from .model.hybrid import HybridModel
     eta = default_eta() if eta is None else float(eta)
-    psd_road = _road(road)
+    from .cli import road_psd_option
+    psd_road = road_psd_option(road)
     xl, yl = 'frequency f (Hz)', 'a_s PSD ((m/s^2)^2/Hz)'
     pu = Panel([], xl, yl, 'unweighted a_s', xscale='log', yscale='log')
     pw = Panel([], xl, yl, 'ISO 2631-1 Wk-weighted a_s', xscale='log', yscale='log')

@@ -274,6 +274,17 @@ class RoadEvent(_ByDerivative):
         return d
 
 
+def _finite(name: str, what: str, text: str, unit: str = '') -> float:
+    """``text`` as a finite float, or ParameterError(name) saying that ``what`` is not a (finite) number."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise ParameterError(name, f'{what} {text!r} is not a number{unit}') from None
+    if not math.isfinite(v):
+        raise ParameterError(name, f'{what} {text!r} is not finite')
+    return v
+
+
 def parse_events(spec: str | None, name: str = 'road.events') -> list[RoadEvent]:
     """Parse ``kind@position:height:length[:ramp],...`` (SI units) into :class:`RoadEvent` s.
 
@@ -308,15 +319,7 @@ def parse_events(spec: str | None, name: str = 'road.events') -> list[RoadEvent]
             want = 'position:height:length[:ramp]' if n_max == 4 else 'position:height:length'
             raise ParameterError(name, f'item {i} {item!r}: a {kind} needs {want} '
                                  f'({len(fields)} field(s) given)')
-        values = []
-        for lab, f in zip(labels, fields):
-            try:
-                v = float(f)
-            except ValueError:
-                raise ParameterError(name, f'item {i} {item!r}: {lab} {f!r} is not a number (m)') from None
-            if not math.isfinite(v):
-                raise ParameterError(name, f'item {i} {item!r}: {lab} {f!r} is not finite')
-            values.append(v)
+        values = [_finite(name, f'item {i} {item!r}: {lab}', f, ' (m)') for lab, f in zip(labels, fields)]
         try:
             events.append(RoadEvent(kind, values[0], values[1], values[2],
                                     values[3] if len(values) == 4 else None, name=where))
@@ -632,15 +635,7 @@ def parse_profile_csv(text: str, source: str = '<text>', **kwargs) -> MeasuredPr
         if len(cells) != 2:
             raise ParameterError(where, f'expected 2 comma-separated values distance_m,elevation_m, '
                                  f'got {len(cells)} in {line!r}')
-        vals = []
-        for label, c in zip(PROFILE_CSV_HEADER, cells):
-            try:
-                v = float(c)
-            except ValueError:
-                raise ParameterError(where, f'{label} {c!r} is not a number') from None
-            if not math.isfinite(v):
-                raise ParameterError(where, f'{label} {c!r} is not finite')
-            vals.append(v)
+        vals = [_finite(where, label, c) for label, c in zip(PROFILE_CSV_HEADER, cells)]
         if xs and vals[0] <= xs[-1]:
             raise ParameterError(where, f'distance {vals[0]:g} m is not greater than {xs[-1]:g} m on line '
                                  f'{lines[-1]}; distances must increase strictly')
