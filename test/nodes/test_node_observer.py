@@ -151,12 +151,18 @@ class Harness:
 
     def drive(self, events, timeout=300.0):
         """Publish ``events`` ((t_ns, kind, value), in order), never more than LEAD_NS ahead of the node's
-        progress; an event ('wait', t) waits until the node has processed instant t."""
+        progress; an event ('wait', t) waits until the node has processed instant t.  A progress beyond
+        these events is an earlier pass's (a bag loop sends stamps from T0 again; the node's heartbeat may
+        still repeat the old progress after its restart): the horizon then counts from the first event, so
+        one sensor's topic never runs more than LEAD_NS ahead of another's in any pass."""
         deadline = time.monotonic() + timeout
+        first, last = events[0][0], max(ev[0] for ev in events)
         i = 0
         while i < len(events):
             assert time.monotonic() < deadline, (i, events[i], self.latest, self.proc.output()[-3000:])
-            horizon = (T0 - 1 if self.latest is None else self.latest) + LEAD_NS
+            latest = self.latest
+            base = first - 1 if latest is None or latest > last + LEAD_NS else max(latest, first - 1)
+            horizon = base + LEAD_NS
             while i < len(events) and events[i][0] <= horizon:
                 if events[i][1] == 'wait':
                     if self.processed() < events[i][2]:
