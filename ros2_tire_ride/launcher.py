@@ -16,7 +16,10 @@ prediction, the observer's estimates against the hybrid node's truth
 estimate`` prints them), then the input counters of every node; it exits
 non-zero if any sample was lost, dropped or bridged, since the numbers would
 then not mean what they say.  If a node fails, every child is stopped and
-the failing node's last log lines are printed.
+the failing node's last log lines are printed.  With ``record`` a bag
+recorder (``ride_bag record --use-sim-time``, one more lockstep consumer, so
+it loses nothing) records the suite's topics: the drive, its truth and the
+observer's live estimates, what ``tire-ride plot estimate`` draws.
 
 DDS stays on loopback: the launcher sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
 and, unless one is set, a random ``ROS_DOMAIN_ID`` for itself and its children.
@@ -35,6 +38,9 @@ from pathlib import Path
 
 EXECUTABLES = ('road_profile_publisher', 'hybrid_model_node', 'spectral_analysis_node', 'ride_observer_node')
 OBSERVER = 'ride_observer_node'
+RECORDER = 'ride_bag'
+#: wall seconds the recorder gets to drain and close its bag after SIGINT (its drain is at most 3 s)
+RECORDER_STOP_S = 30.0
 CLOCK_START_S = 1.0
 #: road block length under the simulated clock: the simulation step.  Nothing waits for a block in
 #: simulated time, and each message costs the nodes about 0.2 ms of DDS and rclpy work, so blocks of
@@ -73,8 +79,9 @@ def executable(name: str) -> str:
 
 
 def node_commands(params_file, clock_rate: float, extra: dict | None = None, end_time: float = 0.0,
-                  consumers: int = 2, observer: bool = False) -> dict:
-    """Command lines of the nodes (name -> argv; ride_observer_node with ``observer``).
+                  consumers: int = 2, observer: bool = False, record=None) -> dict:
+    """Command lines of the nodes (name -> argv; ride_observer_node with ``observer``, the bag recorder
+    ``ride_bag record`` into the directory ``record`` if given).
 
     Overrides are node-prefixed (``-p node:name:=value``): rclpy applies a parameter file's
     node section after its ``/**`` section, and a plain ``-p`` lands in ``/**``, so it would not
@@ -92,6 +99,8 @@ def node_commands(params_file, clock_rate: float, extra: dict | None = None, end
     }
     if observer:
         cmds[OBSERVER] = [executable(OBSERVER), *base, '-p', 'use_sim_time:=true']
+    if record is not None:
+        cmds[RECORDER] = [executable(RECORDER), 'record', '--use-sim-time', '-o', str(record)]
     for name, overrides in extra.items():
         for k, v in overrides.items():
             cmds[name] += ['-p', f'{name}:{k}:={v}']
@@ -114,8 +123,8 @@ class Suite:
     """
 
     def __init__(self, params_file, clock_rate=0.0, extra=None, env=None, log_dir=None, end_time=0.0,
-                 consumers=2, observer=False):
-        self.cmds = node_commands(params_file, clock_rate, extra, end_time, consumers, observer)
+                 consumers=2, observer=False, record=None):
+        self.cmds = node_commands(params_file, clock_rate, extra, end_time, consumers, observer, record)
         self.env = ros_environment(env)
         self._tmp = None
         if log_dir is None:
@@ -128,7 +137,7 @@ class Suite:
     def __enter__(self):
         os.environ.update({k: self.env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
         try:
-            for name in [n for n in EXECUTABLES[1:] if n in self.cmds] + ['road_profile_publisher']:
+            for name in [n for n in (*EXECUTABLES[1:], RECORDER) if n in self.cmds] + ['road_profile_publisher']:
                 log = self._logs[name] = open(self.log_dir / f'{name}.log', 'w')
                 self.procs[name] = subprocess.Popen(self.cmds[name], env=self.env, stdout=log,
                                                     stderr=subprocess.STDOUT, start_new_session=True)
@@ -160,11 +169,14 @@ class Suite:
         self.stop()
 
     def stop(self, timeout=5.0):
+        """SIGINT to every child, SIGKILL to those still running ``timeout`` s later (the recorder:
+        RECORDER_STOP_S, a killed recorder leaves a bag to reindex); the return codes."""
         for p in self.procs.values():
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGINT)
-        deadline = time.monotonic() + timeout
-        for p in self.procs.values():
+        t0 = time.monotonic()
+        for name, p in self.procs.items():
+            deadline = t0 + (RECORDER_STOP_S if name == RECORDER else timeout)
             try:
                 p.wait(max(deadline - time.monotonic(), 0.1))
             except subprocess.TimeoutExpired:
@@ -203,8 +215,9 @@ def observer_plan(values) -> tuple:
     return True, ''
 
 
-def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=print) -> int:
-    """Run the suite for ``duration`` simulated seconds and print measured vs predicted; the exit status."""
+def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=print, record=None) -> int:
+    """Run the suite for ``duration`` simulated seconds and print measured vs predicted; the exit status.
+    ``record``: a new directory the suite's topics are recorded to (a bag)."""
     from .model.parameters import ParameterError, load_parameter_file
     values = load_parameter_file(params_file)       # fail early, with the parameter's name
     try:
@@ -224,6 +237,7 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
     from .topics import SENSOR_LATENCY_NS
     end_s = CLOCK_START_S + float(duration)
     end_ns = int(round(end_s * 1e9))
+    road_ns = int(round(1e9 / float(values['road.sample_rate'])))
     rate_text = f'up to {clock_rate:g}x' if clock_rate > 0 else 'as fast as the nodes allow'
     nodes = 4 if observe else 3
     log(f'ros2_tire_ride demo: {nodes} nodes in lockstep, {duration:g} s simulated {rate_text}, '
@@ -250,8 +264,9 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
     ex = make_executor()
     ex.add_node(node)
     t_wall0 = time.monotonic()
-    consumers = 2 + (2 if observe else 0)
-    suite = Suite(params_file, clock_rate, env=env, end_time=end_s, consumers=consumers, observer=observe)
+    consumers = 2 + (2 if observe else 0) + (1 if record is not None else 0)
+    suite = Suite(params_file, clock_rate, env=env, end_time=end_s, consumers=consumers, observer=observe,
+                  record=record)
     try:
         with suite:
             changed = False
@@ -274,7 +289,7 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
                 if speed_change is not None and not changed and now > CLOCK_START_S + duration / 2:
                     _set_speed(node, speed_change, log)
                     changed = True
-                if got['stats'] is not None and _final_counters(got['diag'], end_ns, observe) and \
+                if got['stats'] is not None and _final_counters(got['diag'], end_ns, road_ns, observe) and \
                         (not observe or _took_everything(got, end_ns, lag_ns)):
                     break
             wall = time.monotonic() - t_wall0
@@ -298,13 +313,16 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
         log(f'{name:8s} {ms:16.5g} {pr:14.5g} {ms / pr if pr else float("nan"):8.3f}  {unit2}')
     if observe:
         _log_estimates(got, values, log, _estimate_cutoff(end_ns, lag_ns))
-    counters = _final_counters(got['diag'], end_ns, observe)
+    counters = _final_counters(got['diag'], end_ns, road_ns, observe)
     lossy = []
     for who, keys in counters.items():
         log(f'{who}: ' + ', '.join(f'{k} {kv}' for k, kv in keys.items()))
         lossy += [f'{who} {k} {kv}' for k, kv in keys.items() if k in LOSS_KEYS and kv != '0']
     if stats.samples_lost or stats.samples_bridged:
         lossy.append(f'window: {stats.samples_lost} samples lost, {stats.samples_bridged} bridged')
+    if record is not None:
+        lossy += _check_recording(record, suite, got, end_ns, _estimate_cutoff(end_ns, lag_ns) if observe else None,
+                                  log)
     if lossy:
         log('error: input was lost or bridged, the numbers above do not describe the full stream: '
             + '; '.join(lossy), file=sys.stderr)
@@ -343,6 +361,37 @@ def _took_everything(got, end_ns: int, lag_ns: int) -> bool:
     return knot >= end_ns and _stamp(got['est'][-1]) >= _estimate_cutoff(end_ns, lag_ns)
 
 
+def _check_recording(path, suite, got, end_ns: int, cutoff_ns: int | None, log) -> list:
+    """The bag the recorder closed: its topics, and what it lacks of what the demo took (ride/state to
+    ``end_ns``, the estimates to ``cutoff_ns``); the losses as the demo reports them."""
+    from .bag.errors import BagError
+    from .bag.reader import BagReader, stamp_ns
+    from .topics import ESTIMATE_TOPIC, STATE_TOPIC
+    code = suite.procs[RECORDER].returncode
+    if code != 0:
+        log(f'--- {RECORDER} record (last lines)\n{suite.tail(RECORDER)}', file=sys.stderr)
+        return [f'{RECORDER} record exited with status {code}']
+    lossy = []
+    try:
+        with BagReader(path) as bag:
+            counts = {t.name: t.count for t in bag.topics()}
+            took = {STATE_TOPIC: (got['states'], end_ns), ESTIMATE_TOPIC: (got['est'], cutoff_ns)}
+            for topic, (msgs, upto) in took.items():
+                if upto is None:
+                    continue
+                name = '/' + topic                    # (the recorder in the root namespace resolves it so)
+                have = sum(1 for _, m in bag.read(name) if stamp_ns(m.header.stamp) <= upto) \
+                    if name in counts else 0
+                want = sum(1 for m in msgs if _stamp(m) <= upto)
+                if have < want:
+                    lossy.append(f'bag: {name} has {have} of the {want} messages the demo took')
+    except BagError as exc:
+        return [f'bag: {exc}']
+    log(f'bag {path}: {sum(counts.values())} messages (' + ', '.join(f'{t} {n}' for t, n in counts.items())
+        + f'); the estimates beside the truth: tire-ride plot estimate {path} --out estimate.png')
+    return lossy
+
+
 def _log_estimates(got, values, log, cutoff_ns: int):
     """The observer's estimates up to ``cutoff_ns`` against the hybrid node's truth (as ``tire-ride
     estimate`` prints them)."""
@@ -371,17 +420,22 @@ _SHOWN = ('messages', 'samples', 'received', 'received_body', 'received_hub', 'r
           'swaps', 'refused_speeds') + LOSS_KEYS
 
 
-def _final_counters(diag_msgs, end_ns: int, observer: bool = False) -> dict | None:
-    """The nodes' input counters once each has processed its input up to ``end_ns`` (the observer: up to
-    the last sensor reading the hybrid node published, which its own final counters give), else None."""
+def _final_counters(diag_msgs, end_ns: int, road_period_ns: int, observer: bool = False) -> dict | None:
+    """The nodes' input counters once each has processed all of its input, else None: the hybrid node the
+    road's last sample (the one at or before ``end_ns``, so within ``road_period_ns`` of it), the spectral
+    node the hybrid node's last knot, the observer the last sensor reading the hybrid node published.  A
+    snapshot one block earlier never passes (the counters printed are the same on every run)."""
     c = _counters(diag_msgs)
+    hybrid = c.get(('hybrid_model_node', 'road input'), {})
+    if int(hybrid.get('last_stamp_ns', -1)) <= end_ns - road_period_ns:
+        return None
     need = {'hybrid_model_node': 'road input', 'spectral_analysis_node': 'ride/state input'}
-    last = {n: end_ns - 10_000_000 for n in need}
+    last = {'hybrid_model_node': end_ns - road_period_ns + 1,
+            'spectral_analysis_node': int(hybrid['last_stamp_ns'])}
     if observer:
-        need[OBSERVER] = 'sensor input'
-        hybrid = c.get(('hybrid_model_node', 'road input'), {})
-        if 'last_reading_ns' not in hybrid or int(hybrid.get('last_stamp_ns', -1)) < end_ns - 10_000_000:
+        if 'last_reading_ns' not in hybrid:
             return None
+        need[OBSERVER] = 'sensor input'
         last[OBSERVER] = int(hybrid['last_reading_ns'])
     out = {}
     for node in need:

@@ -224,6 +224,11 @@ def cmd_estimate(args):
         lines.append(f'against the truth in the bag: {accuracy_text(res.truth)}')
     else:
         lines.append(f'no comparison with a truth: {res.truth_note}')
+    rec = res.recorded
+    if rec is not None:
+        worst = ', '.join(f'{n} {d:.2g}' for n, d in rec['max_rel_diff'].items())
+        lines.append(f"the live node's estimates ({rec['topic']}, {'+'.join(rec['sensors'])}): {rec['count']}, "
+                     f"{rec['matched']} at the stamps above; largest difference of the RMS: {worst}")
     ts = res.truth_smoothed
     if ts is not None:
         lines.append(f'smoothed (RTS, all the data): {accuracy_text(ts)}')

@@ -7,7 +7,10 @@ as ``observer.sensors`` asks) and its speed (``road/profile`` blocks or
 ``ride_observer_node`` runs, with ``hold_for_design`` as the node does under
 simulated time: the estimates are the node's.  At the end of the data the
 instants the fixed lag still holds are estimated too, each with the lag it
-has.  If the bag holds the truth (``ride/state`` of ``hybrid_model_node`` or
+has.  If the bag holds the live node's own estimates (``ride/estimate``, a
+recording of the running suite), they are read beside the offline ones and
+compared at the same stamps (:attr:`BagEstimate.recorded`: with the same
+parameters they agree to rounding).  If the bag holds the truth (``ride/state`` of ``hybrid_model_node`` or
 ``bag simulate``), the estimates are compared with it
 (:func:`~ros2_tire_ride.model.observer.compare_on_grid`: T_z_lp and the road
 elevation in 0.5-20 Hz, the IRI of the true and the estimated road).
@@ -26,10 +29,21 @@ import numpy as np
 
 from ..model.estimator import ObserverStream
 from ..model.observer import RideObserver, compare_on_grid
-from ..topics import SENSOR_TOPICS, truth_from_states
+from ..topics import ESTIMATE_FIELDS, SENSOR_TOPICS, truth_from_states
 from .errors import BagError
 from .reader import BagReader, stamp_ns
-from .typestore import IMU_TYPE, JOINT_STATE_TYPE, ODOM_TOPIC, ODOM_TYPE, ROAD_TOPIC, ROAD_TYPE, STATE_TOPIC, STATE_TYPE
+from .typestore import (
+    ESTIMATE_TOPIC,
+    ESTIMATE_TYPE,
+    IMU_TYPE,
+    JOINT_STATE_TYPE,
+    ODOM_TOPIC,
+    ODOM_TYPE,
+    ROAD_TOPIC,
+    ROAD_TYPE,
+    STATE_TOPIC,
+    STATE_TYPE,
+)
 
 __all__ = ['BagEstimate', 'estimate_bag']
 
@@ -59,6 +73,7 @@ class BagEstimate:
     truth_smoothed: dict | None = None
     smooth_note: str = ''
     road: dict = field(default_factory=dict)        # roughness of the estimated road, by 'lagged' / 'smoothed'
+    recorded: dict | None = None                    # the live node's recorded estimates (:func:`_recorded`)
 
     @property
     def lost(self) -> dict:
@@ -69,7 +84,9 @@ class BagEstimate:
              'topics': self.topics, 'estimates': int(self.t_ns.size), 'counters': self.counters,
              'lost': self.lost, 'truth': self.truth, 'truth_note': self.truth_note, 'wall_s': self.wall_s,
              'speeds': sorted({float(v) for v in self.speed}), 'truth_smoothed': self.truth_smoothed,
-             'smooth_note': self.smooth_note, 'road': self.road}
+             'smooth_note': self.smooth_note, 'road': self.road,
+             'recorded': None if self.recorded is None else
+             {k: v for k, v in self.recorded.items() if k not in ('t_ns', 'values', 'std')}}
         if self.t_ns.size:
             d['t_first'], d['t_last'] = self.t_ns[0] * 1e-9, self.t_ns[-1] * 1e-9
         if series:
@@ -77,6 +94,9 @@ class BagEstimate:
             d['values'], d['std'], d['truth_series'] = self.values, self.std, self.series
             if self.smoothed is not None:
                 d['smoothed'] = self.smoothed
+            if self.recorded is not None:
+                d['recorded_series'] = {'t': self.recorded['t_ns'] * 1e-9, 'values': self.recorded['values'],
+                                        'std': self.recorded['std']}
         return d
 
 
@@ -118,6 +138,9 @@ def estimate_bag(path, values: dict, *, sensors=None, lag: float | None = None, 
                 est += stream.push_reading(s, t, v)
         est += stream.flush(tail=True)
         states = [m for _, m in bag.read(_state_topic(bag))] if _has_state(bag) else []
+        live_topic = bag.find_topic(ESTIMATE_TYPE, suffix=ESTIMATE_TOPIC) \
+            if any(t.type == ESTIMATE_TYPE for t in bag.topics()) else None
+        live = [m for _, m in bag.read(live_topic)] if live_topic is not None else []
     if not est:
         raise BagError(path, f"no estimates from {', '.join(topics[s] for s in stream.sensors)}: "
                        f"{stream.counters['instants']} instants processed"
@@ -129,6 +152,8 @@ def estimate_bag(path, values: dict, *, sensors=None, lag: float | None = None, 
                       std={n: np.array([e.std[n] for e in est]) for n in names},
                       speed=np.array([e.speed for e in est]), counters=dict(stream.counters))
     _compare(res, states, warmup)
+    if live:
+        res.recorded = _recorded(res, live_topic, live)
     if smooth:
         _smooth(res, stream, states, warmup)
     _road_roughness(res, float(values.get('roughness.segment_length', 100.0)), warmup)
@@ -147,6 +172,25 @@ def _state_topic(bag) -> str:
 def _compare(res: BagEstimate, states, warmup: float) -> None:
     res.truth, res.truth_note, res.series = compare_on_grid(res.t_ns, res.values['T_z_lp'], res.values['Z_r'],
                                                             res.speed, res.rate, truth_from_states(states), warmup)
+
+
+def _recorded(res: BagEstimate, topic: str, msgs) -> dict:
+    """The live node's RideEstimate messages beside the offline estimates: their stamps, values and stds
+    (``t_ns``, ``values`` / ``std`` by output name), how many fall on an offline stamp, and there the largest
+    difference of each output relative to the offline estimate's RMS (``max_rel_diff``)."""
+    t = np.array([stamp_ns(m.header.stamp) for m in msgs], np.int64)
+    values = {name: np.array([getattr(m, f) for m in msgs], float) for f, name in ESTIMATE_FIELDS.items()}
+    std = {name: np.array([getattr(m, f + '_std') for m in msgs], float) for f, name in ESTIMATE_FIELDS.items()}
+    common, i_rec, i_off = np.intersect1d(t, res.t_ns, return_indices=True)
+    diff = {}
+    for name in ('T_z_lp', 'T_z', 'T_x', 'Z_r', 'a_s'):
+        if name in res.values and common.size:
+            off = res.values[name][i_off]
+            rms = float(np.sqrt(np.mean(off ** 2))) or 1.0
+            diff[name] = float(np.max(np.abs(values[name][i_rec] - off)) / rms)
+    return {'topic': topic, 'count': int(t.size),
+            'matched': int(common.size), 'sensors': sorted({m.sensors for m in msgs}), 'max_rel_diff': diff,
+            't_ns': t, 'values': values, 'std': std}
 
 
 def _road_roughness(res: BagEstimate, segment_m: float, warmup: float) -> None:

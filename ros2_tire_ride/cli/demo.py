@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from ..model.parameters import ParameterError
 from .common import add_common, config_dir, float_in_range
@@ -18,8 +19,15 @@ def cmd_demo(args):
     clock_rate = float_in_range(args.clock_rate, '--clock-rate', 0.0, 1000.0, allow_lo=True)
     if args.speed_change is not None and not (math.isfinite(args.speed_change) and args.speed_change > 0):
         raise ParameterError('--speed-change', f'{args.speed_change!r} must be a speed > 0 m/s')
+    record = None
+    if args.record is not None:
+        record = Path(args.record)
+        if record.exists():
+            raise ParameterError('--record', f'{record} exists already; the bag needs a new directory')
+        if not record.absolute().parent.is_dir():
+            raise ParameterError('--record', f'{record}: no directory {record.absolute().parent} to create it in')
     return run_demo(params_file=args.params or config_dir() / 'ride.yaml', duration=duration,
-                    clock_rate=clock_rate, speed_change=args.speed_change)
+                    clock_rate=clock_rate, speed_change=args.speed_change, record=record)
 
 
 def register(sub):
@@ -30,4 +38,7 @@ def register(sub):
     p.add_argument('--clock-rate', type=float, default=0.0,
                    help='most simulated seconds per wall second (0: as fast as the nodes allow, in lockstep)')
     p.add_argument('--speed-change', type=float, default=None, help='new speed (m/s) half way through')
+    p.add_argument('--record', metavar='DIR', default=None,
+                   help='also record the suite to the bag DIR (new): ride_bag record, a lockstep consumer; '
+                   'tire-ride plot estimate DIR draws the live estimates beside the truth')
     p.set_defaults(func=cmd_demo)

@@ -14,8 +14,8 @@ _SHOWN = (('T_z_lp', 1e-3, 'kN', 'vertical contact force T_z (low-passed)'),
 
 
 def estimate_figure(res, seconds: float | None = 4.0) -> FigureData:
-    """T_z_lp and Z_r against time: the estimate, estimate +- 2 std, the smoothed estimate if computed, and
-    the truth if the bag held one.
+    """T_z_lp and Z_r against time: the estimate, estimate +- 2 std, the smoothed estimate if computed, the
+    live node's recorded estimate and the truth if the bag held them.
     ``res``: a :class:`~ros2_tire_ride.bag.estimate.BagEstimate`; ``seconds``: the last this many
     seconds (None: all)."""
     t = res.t_ns * 1e-9
@@ -32,6 +32,14 @@ def estimate_figure(res, seconds: float | None = 4.0) -> FigureData:
         if res.smoothed is not None:
             lines.append(Line(t[sl], res.smoothed['values'][name][sl] * scale, f'{name} smoothed',
                               {'lw': 0.9, 'color': PALETTE[2]}, legend_text='smoothed (RTS)'))
+        rec = res.recorded
+        if rec is not None:
+            tr = rec['t_ns'] * 1e-9
+            sr = slice(int(np.searchsorted(tr, t[sl][0])), int(np.searchsorted(tr, t[sl][-1], 'right')))
+            lines.append(Line(tr[sr], rec['values'][name][sr] * scale, f'{name} recorded live',
+                              {'lw': 0.9, 'color': PALETTE[1], 'ls': '--'},
+                              legend_text=f"ride_observer_node, recorded live ({rec['max_rel_diff'].get(name, 0):.1g} "
+                              'of the RMS from the above)'))
         if res.series:
             lines.append(Line(t[sl], res.series[name][sl] * scale, f'{name} truth',
                               {'lw': 0.9, 'color': PALETTE[3], 'alpha': 0.8}))

@@ -50,6 +50,15 @@ def test_bad_options_are_refused_naming_them(capsys, argv, want):
     assert want in refusal(capsys, [*argv, '--json'])
 
 
+def test_demo_record_wants_a_new_directory(capsys, tmp_path):
+    """--record refuses an existing path (the recorder would fail only once the suite runs) and a path in
+    no directory, before any node starts."""
+    err = refusal(capsys, ['demo', '--record', str(tmp_path)])
+    assert f'--record: {tmp_path} exists already; the bag needs a new directory' in err
+    err = refusal(capsys, ['demo', '--record', str(tmp_path / 'no' / 'bag')])
+    assert f"--record: {tmp_path / 'no' / 'bag'}: no directory {tmp_path / 'no'} to create it in" in err
+
+
 def test_weighting_reads_params_only_for_the_digital_filters_rate(capsys, tmp_path):
     """--params gives --digital its default rate (model.integration_rate); it is refused where nothing reads it."""
     f = tmp_path / 'p.yaml'

@@ -271,25 +271,41 @@ def test_demo_stops_every_node_and_shows_the_failed_ones_log(tmp_path):
         assert not Path(f'/proc/{p}').exists() or 'zombie' in Path(f'/proc/{p}/status').read_text().lower(), p
 
 
-def test_demo_twice_prints_the_same_numbers():
+def test_demo_twice_prints_the_same_numbers(tmp_path):
     """Issue 10: the same parameters give the same numbers, however loaded the machine: two demo runs print
     the same tables, estimates and counters to the last digit (only the wall time and the domain id differ),
-    with nothing lost (exit status 0)."""
+    with nothing lost (exit status 0).  The second run records the suite (--record, one more lockstep
+    consumer): the same numbers, and a bag holding every estimate the demo took, which the offline filter
+    over the bag's own IMU readings gives bit for bit (issue 15's live run)."""
     import re
     import subprocess
     import sys
     from pathlib import Path
+
+    from ros2_tire_ride.bag.estimate import estimate_bag
+    bag = tmp_path / 'live'
     runs = []
-    for _ in range(2):
-        r = subprocess.run([str(Path(sys.executable).parent / 'tire-ride'), 'demo', '--duration', '12'],
+    for extra in ([], ['--record', str(bag)]):
+        r = subprocess.run([str(Path(sys.executable).parent / 'tire-ride'), 'demo', '--duration', '12', *extra],
                            capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, (r.stdout, r.stderr)
         runs.append(r.stdout.splitlines())
     a, b = runs
+    assert b[-1].startswith(f'bag {bag}: ') and '/ride/estimate ' in b[-1], b
 
     def steady(lines):
         return [re.sub(r'ROS_DOMAIN_ID=\d+', '', re.sub(r'in [\d.]+ s wall \([\d.]+x', '', ln)) for ln in lines]
-    assert steady(a) == steady(b), (a, b)
+    assert steady(a) == steady(b[:-1]), (a, b)
+    res = estimate_bag(bag, load_parameter_file(CONFIG))
+    rec = res.recorded
+    n_demo = int(re.search(r'\(sensor input\): received_body \d+, estimates (\d+)', '\n'.join(a)).group(1))
+    assert rec['count'] == rec['matched'] == n_demo and not res.lost, (rec['count'], n_demo, res.counters)
+    assert rec['max_rel_diff'] and max(rec['max_rel_diff'].values()) <= 1e-12, rec['max_rel_diff']
+    assert res.truth is not None and res.truth['T_z_band'] < 15.0, res.truth
+    from ros2_tire_ride.figures.estimate import estimate_figure
+    tz = estimate_figure(res, seconds=2.0).panels[0]
+    live, off = tz.line('T_z_lp recorded live'), tz.line('T_z_lp estimate')
+    assert live.x.size > 300 and np.array_equal(live.y, off.y[np.searchsorted(off.x, live.x)])
     text = '\n'.join(a)
     assert '4 nodes in lockstep' in text and 'ride_observer_node (body, lag 25 ms, 200 Hz)' in text, text
     assert re.search(r'T_z_lp error [\d.]+ %', text), text
