@@ -45,7 +45,6 @@ and the covariance of their noise filled in.
 """
 from __future__ import annotations
 
-import array
 import concurrent.futures
 import dataclasses
 import time
@@ -67,6 +66,7 @@ from ..model.parameters import ParameterError, hybrid_from_flat
 from ..model.road_events import PLAUSIBLE_ELEVATION_M, PLAUSIBLE_SLOPE, plausibility_warnings
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
 from ..topics import ride_state_fields
+from .cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, imu_doubles
 from .common import (
     ACCEL_TOPIC,
     FORCE_TOPIC,
@@ -139,12 +139,10 @@ class HybridModelNode(Node):
         self._poll = self.create_timer(POLL_S, self._poll_pending, clock=steady)
         self._poll.cancel()
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        # one message object per output topic, refilled for each publish (no constructor on the hot path)
-        self._state_msg = RideState()
-        self._state_msg.header.frame_id = self.frame_id
-        self._force_msg, self._accel_msg = WrenchStamped(), AccelStamped()
-        self._force_msg.header.frame_id = self.contact_frame_id
-        self._accel_msg.header.frame_id = self.frame_id
+        # the outputs published serialized (nodes/cdr.py: rclpy's message conversion costs more than the model)
+        self._state_cdr = HeaderLayout(RideState.get_fields_and_field_types())
+        self._force_cdr = HeaderDoubles(self.contact_frame_id, 6)         # force x y z, torque x y z
+        self._accel_cdr = HeaderDoubles(self.frame_id, 6)                 # linear x y z, angular x y z
         names = self.integrator.names
         self._i_tx, self._i_tz, self._i_as = names.index('T_x'), names.index('T_z'), names.index('a_s')
         self.sub = self.create_subscription(RoadProfile, ROAD_TOPIC, self._on_road, STREAM_QOS)
@@ -160,7 +158,8 @@ class HybridModelNode(Node):
                if self.sensors is not None else ''))
 
     def _sensor_publishers(self) -> list:
-        """(publisher, message) per simulated sensor, in the sensor stream's order; the messages are reused."""
+        """(publisher, message) per simulated sensor, in the sensor stream's order, reused for every reading:
+        a JointState, or an Imu as a serialized template (:class:`~.cdr.HeaderDoubles`)."""
         out = []
         var = self.sensors.variance()
         for j, name in enumerate(self.sensors.names):
@@ -177,7 +176,8 @@ class HybridModelNode(Node):
             for i in (0, 4, 8):                             # the quarter car has no lateral motion:
                 m.linear_acceleration_covariance[i] = float(var[j])   # x, y read 0 with the same noise
             topic = IMU_TOPIC if name == 'body' else HUB_IMU_TOPIC
-            out.append((self.create_publisher(Imu, topic, STREAM_QOS), m))
+            out.append((self.create_publisher(Imu, topic, STREAM_QOS),
+                        HeaderDoubles(m.header.frame_id, 37, imu_doubles(m))))
         return out
     # ---- parameters
     def _check(self, values):
@@ -338,11 +338,7 @@ class HybridModelNode(Node):
                         self.get_logger().warning(w + ' (said once)')
 
     def _publish_block(self, block):
-        s = self._state_msg
-        s.header.stamp.sec, s.header.stamp.nanosec = divmod(block.t0_ns, 1_000_000_000)
-        for k, val in ride_state_fields(block).items():
-            setattr(s, k, _doubles(val) if isinstance(val, np.ndarray) else val)
-        self.pub_state.publish(s)
+        self.pub_state.publish(self._state_cdr.encode(block.t0_ns, self.frame_id, ride_state_fields(block)))
         if self.sensors is not None:
             for t_ns, values in self.sensors.push(block.t0_ns, block.y, block.names):
                 self._publish_reading(t_ns, values)
@@ -351,22 +347,18 @@ class HybridModelNode(Node):
         self._last_reading_ns = t_ns
         sec, nsec = divmod(t_ns, 1_000_000_000)
         for (pub, m), name, val in zip(self.pub_sensors, self.sensors.names, values):
-            m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
             if name == 'travel':
+                m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
                 m.position = [float(val)]
+                pub.publish(m)
             else:
-                m.linear_acceleration.z = float(val)
-            pub.publish(m)
+                pub.publish(m.message(t_ns, {IMU_ACCEL_Z: float(val)}))
 
     def _publish_sample(self, sample):
         y = sample.y
-        w, a = self._force_msg, self._accel_msg
-        w.header.stamp.sec, w.header.stamp.nanosec = divmod(sample.t_ns, 1_000_000_000)
-        a.header.stamp.sec, a.header.stamp.nanosec = w.header.stamp.sec, w.header.stamp.nanosec
-        w.wrench.force.x, w.wrench.force.z = float(y[self._i_tx]), float(y[self._i_tz])
-        a.accel.linear.z = float(y[self._i_as])
-        self.pub_force.publish(w)
-        self.pub_accel.publish(a)
+        force = {0: float(y[self._i_tx]), 2: float(y[self._i_tz])}         # force.x = T_x, force.z = T_z
+        self.pub_force.publish(self._force_cdr.message(sample.t_ns, force))
+        self.pub_accel.publish(self._accel_cdr.message(sample.t_ns, {2: float(y[self._i_as])}))
 
     def _publish_diagnostics(self):
         integ = self.integrator
@@ -386,13 +378,6 @@ class HybridModelNode(Node):
     def destroy_node(self):
         release_node(self)
         return super().destroy_node()
-
-
-def _doubles(a: np.ndarray) -> array.array:
-    """A float64[] message field from a numpy array, without per-element conversion."""
-    out = array.array('d')
-    out.frombytes(np.ascontiguousarray(a, float).tobytes())
-    return out
 
 
 def main(args=None):

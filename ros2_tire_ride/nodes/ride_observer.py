@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import concurrent.futures
 import math
-import struct
 import time
 
 from geometry_msgs.msg import WrenchStamped
@@ -66,6 +65,7 @@ from ..model.estimator import ObserverStream
 from ..model.integrator import block_fault
 from ..model.parameters import check_road_band, hybrid_from_flat
 from ..topics import ESTIMATE_FIELDS, SENSOR_LATENCY_NS, SENSOR_TOPICS
+from .cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, header_double
 from .common import (
     ESTIMATE_TOPIC,
     ESTIMATED_FORCE_TOPIC,
@@ -125,11 +125,9 @@ class RideObserverNode(Node):
         self.pub_est = self.create_publisher(RideEstimate, ESTIMATE_TOPIC, STREAM_QOS)
         self.pub_force = self.create_publisher(WrenchStamped, ESTIMATED_FORCE_TOPIC, STREAM_QOS)
         self.pub_road = self.create_publisher(RoadProfile, ESTIMATED_ROAD_TOPIC, STREAM_QOS)
-        self._est_msg = RideEstimate()
-        self._est_msg.header.frame_id = self.frame_id
-        self._est_msg.sensors = self.sensor_set
-        self._force_msg = WrenchStamped()
-        self._force_msg.header.frame_id = self.contact_frame_id
+        # published serialized (nodes/cdr.py: rclpy's message conversion costs more than the filter step)
+        self._est_cdr = HeaderLayout(RideEstimate.get_fields_and_field_types())
+        self._force_cdr = HeaderDoubles(self.contact_frame_id, 6)        # force x y z, torque x y z
         self._fields = [(f, f + '_std', name) for f, name in ESTIMATE_FIELDS.items()]
         self._block = None                  # road block being filled: [t0_ns, speed, distance, elevation, rate]
         self._road_seq = 0                  # estimates in the road blocks sent
@@ -288,21 +286,14 @@ class RideObserverNode(Node):
 
     # ---- outputs
     def _publish(self, e):
-        sec, nsec = divmod(e.t_ns, _NS)
         vals, std = e.values, e.std
         if self.pub_est.get_subscription_count():        # (nothing to fill when no one listens)
-            m = self._est_msg
-            m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
-            m.lag, m.speed, m.missing, m.nis = e.lag, e.speed, e.missing, e.nis
+            m = {'lag': e.lag, 'speed': e.speed, 'sensors': self.sensor_set, 'missing': e.missing, 'nis': e.nis}
             for f, fs, name in self._fields:
-                setattr(m, f, vals[name])
-                setattr(m, fs, std[name])
-            self.pub_est.publish(m)
+                m[f], m[fs] = vals[name], std[name]
+            self.pub_est.publish(self._est_cdr.encode(e.t_ns, self.frame_id, m))
         if self.pub_force.get_subscription_count():
-            w = self._force_msg
-            w.header.stamp.sec, w.header.stamp.nanosec = sec, nsec
-            w.wrench.force.z, w.wrench.force.x = vals['T_z_lp'], vals['T_x_lp']
-            self.pub_force.publish(w)
+            self.pub_force.publish(self._force_cdr.message(e.t_ns, {0: vals['T_x_lp'], 2: vals['T_z_lp']}))
         self._road_sample(e)
 
     def _road_sample(self, e):
@@ -364,22 +355,13 @@ class RideObserverNode(Node):
         return super().destroy_node()
 
 
-#: sensor_msgs/Imu in little-endian plain CDR (what rmw_fastrtps sends): after the 4-byte encapsulation
-#: header, stamp (int32 sec, uint32 nanosec) and frame_id (uint32 length with the NUL, chars); then, aligned to
-#: 8, orientation (4 doubles), its covariance (9), angular_velocity (3), its covariance (9), linear_acceleration
-_CDR_LE = b'\x00\x01'
-_ACCEL_Z = 8 * (4 + 9 + 3 + 9 + 2)
-
-
 def imu_stamp_and_accel_z(raw: bytes) -> tuple:
     """(header stamp in ns, linear_acceleration.z) of a serialized sensor_msgs/Imu, read in place: the node
-    needs two numbers of 40, and building the message object costs more than the filter step.  Any other
-    encoding is deserialized in full."""
-    if raw[:2] == _CDR_LE:
-        sec, nsec, n = struct.unpack_from('<iII', raw, 4)
-        off = 4 + ((12 + n + 7) & ~7) + _ACCEL_Z
-        if off + 8 <= len(raw):
-            return sec * _NS + nsec, struct.unpack_from('<d', raw, off)[0]
+    needs two numbers of 40, and building the message object costs more than the filter step (nodes/cdr.py).
+    Any other encoding is deserialized in full."""
+    got = header_double(raw, IMU_ACCEL_Z)
+    if got is not None:
+        return got
     msg = deserialize_message(raw, Imu)
     return msg.header.stamp.sec * _NS + msg.header.stamp.nanosec, msg.linear_acceleration.z
 

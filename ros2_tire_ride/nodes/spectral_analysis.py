@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from ros2_tire_ride_msgs.msg import RideComfort, RideState, RideStatistics, RoadProfile, RoadRoughness, Spectrum
 
@@ -57,6 +58,7 @@ from ..model.parameters import ParameterError, check_road_band, hybrid_from_flat
 from ..model.roughness import RoughnessAccumulator
 from ..model.statistics import SIGNAL_UNITS, SIGNALS, ride_prediction
 from ..topics import signals_of
+from .cdr import HeaderLayout
 from .common import (
     COMFORT_TOPIC,
     REPORT_QOS,
@@ -135,7 +137,8 @@ class SpectralAnalysisNode(Node):
         self._poll = self.create_timer(POLL_S, self._poll_pending, clock=steady)
         self._poll.cancel()
         self.diag_timer = self.create_timer(1.0, self._diagnostics, clock=steady)
-        self.sub = self.create_subscription(RideState, STATE_TOPIC, self._on_state, STREAM_QOS)
+        self._state_cdr = HeaderLayout(RideState.get_fields_and_field_types())
+        self.sub = self.create_subscription(RideState, STATE_TOPIC, self._on_state_raw, STREAM_QOS, raw=True)
         self.road_sub = self.create_subscription(RoadProfile, ROAD_TOPIC, self._on_road, STREAM_QOS)
         self.lockstep = LockstepReporter(self, self._lockstep_ready) if self.sim else None
 
@@ -213,7 +216,16 @@ class SpectralAnalysisNode(Node):
             self._drain()
 
     # ---- samples
-    def _on_state(self, msg: RideState):
+    def _on_state_raw(self, raw: bytes):
+        """ride/state read in place (nodes/cdr.py: a fifth of rclpy's deserialization); an encoding it does not
+        read (big-endian, XCDR2), or bytes it cannot, go through rclpy's."""
+        try:
+            msg = self._state_cdr.decode(raw)
+        except ValueError:
+            msg = None
+        self._on_state(deserialize_message(raw, RideState) if msg is None else msg)
+
+    def _on_state(self, msg):
         self._ride_seen = True
         if self.sim:
             self._held.append(msg)
@@ -234,7 +246,7 @@ class SpectralAnalysisNode(Node):
             self._held.popleft()
             self._push(msg)
 
-    def _push(self, msg: RideState):
+    def _push(self, msg):
         reports, spectra = self.analyzer.push(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
                                               msg.sample_period, signals_of(msg), msg.speed, msg.sequence,
                                               msg.bridged)

@@ -1,0 +1,133 @@
+"""nodes/cdr.py against rclpy's own serialization: rclpy reads the message back from the bytes the nodes
+publish, and what they read in place is what rclpy deserializes, for every frame-id length (the header's
+padding to the next double) and sequence length (0 included), with random contents.  (Byte for byte they
+differ where nothing is read: Fast CDR leaves the padding unset and its buffer may run past the data, by
+32 bytes for a RideState of empty arrays.)"""
+import array
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import AccelStamped, WrenchStamped
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Imu
+
+from ros2_tire_ride.nodes.cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, imu_doubles
+from ros2_tire_ride_msgs.msg import RideEstimate, RideState
+
+RNG = np.random.default_rng(11)
+
+
+def random_message(cls, frame_len, seq_len):
+    m = cls()
+    m.header.frame_id = ''.join(RNG.choice(list('abc_/xyz09'), frame_len))
+    m.header.stamp.sec, m.header.stamp.nanosec = int(RNG.integers(-2**31, 2**31)), int(RNG.integers(0, 10**9))
+    values = {}
+    for name, typ in cls.get_fields_and_field_types().items():
+        if typ == 'double':
+            v = float(RNG.normal() * 10.0 ** RNG.integers(-6, 6))
+        elif typ == 'uint64':
+            v = int(RNG.integers(0, 2**63))
+        elif typ == 'uint32':
+            v = int(RNG.integers(0, 2**32))
+        elif typ == 'uint8':
+            v = int(RNG.integers(0, 256))
+        elif typ == 'string':
+            v = 'body+hub'[:int(RNG.integers(0, 9))]
+        elif typ == 'sequence<double>':
+            v = array.array('d', RNG.normal(size=seq_len))
+        else:
+            continue
+        setattr(m, name, v)
+        values[name] = v
+    return m, values
+
+
+@pytest.mark.parametrize('cls', [RideState, RideEstimate])
+def test_header_layout_is_rclpys_serialization_both_ways(cls):
+    layout = HeaderLayout(cls.get_fields_and_field_types())
+    for frame_len in range(0, 18):
+        for seq_len in (0, 1, 2, 7, 10, 21):
+            m, values = random_message(cls, frame_len, seq_len)
+            raw = serialize_message(m)
+            t_ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            enc = layout.encode(t_ns, m.header.frame_id, values)
+            assert len(enc) <= len(raw) and deserialize_message(enc, cls) == m, (frame_len, seq_len)
+            v = layout.decode(raw)
+            assert (v.header.stamp.sec, v.header.stamp.nanosec, v.header.frame_id) == \
+                (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id)
+            for name, want in values.items():
+                got = getattr(v, name)
+                if isinstance(want, array.array):
+                    assert got.dtype == np.float64 and got.tolist() == want.tolist(), name
+                else:
+                    assert got == want, name
+
+
+def test_header_layout_refuses_what_it_cannot_read():
+    layout = HeaderLayout(RideState.get_fields_and_field_types())
+    m, values = random_message(RideState, 5, 10)
+    raw = serialize_message(m)
+    with pytest.raises(ValueError, match='malformed CDR'):
+        layout.decode(raw[:-9])                          # cut inside the last array
+    assert layout.decode(b'\x00\x00' + raw[2:]) is None  # big-endian: the caller deserializes in full
+    with pytest.raises(ValueError, match='not handled in place'):
+        HeaderLayout(Imu.get_fields_and_field_types())
+    with pytest.raises(ValueError, match='first field must be std_msgs/Header'):
+        HeaderLayout({'x': 'double'})
+
+
+@pytest.mark.parametrize('cls, n, set_value', [
+    (Imu, 37, lambda m, i, v: _imu_set(m, i, v)),
+    (WrenchStamped, 6, lambda m, i, v: setattr((m.wrench.force, m.wrench.torque)[i // 3], 'xyz'[i % 3], v)),
+    (AccelStamped, 6, lambda m, i, v: setattr((m.accel.linear, m.accel.angular)[i // 3], 'xyz'[i % 3], v)),
+])
+def test_header_doubles_template_is_the_message(cls, n, set_value):
+    for frame_len in range(0, 18):
+        frame = 'f' * frame_len
+        initial = RNG.normal(size=n)
+        tpl = HeaderDoubles(frame, n, initial)
+        m = cls()
+        m.header.frame_id = frame
+        for i, v in enumerate(initial):
+            set_value(m, i, float(v))
+        for _ in range(3):
+            t_ns = int(RNG.integers(0, 2**31 * 1_000_000_000))
+            idx = sorted(set(RNG.integers(0, n, 3).tolist()))
+            vals = {i: float(RNG.normal()) for i in idx}
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+            for i, v in vals.items():
+                set_value(m, i, v)
+            raw = tpl.message(t_ns, vals)
+            assert len(raw) == len(serialize_message(m)) and deserialize_message(raw, cls) == m, (frame_len, idx)
+            assert raw[:16] == serialize_message(m)[:16]          # (the stamp and the frame id's length)
+    with pytest.raises(ValueError, match='initial: 6 values wanted'):
+        HeaderDoubles('x', 6, np.zeros(5))
+
+
+def _imu_set(m, i, v):
+    """Imu's doubles in order: orientation (4), its covariance (9), angular_velocity (3), covariance (9),
+    linear_acceleration (3), covariance (9)."""
+    if i < 4:
+        setattr(m.orientation, 'xyzw'[i], v)
+    elif i < 13:
+        m.orientation_covariance[i - 4] = v
+    elif i < 16:
+        setattr(m.angular_velocity, 'xyz'[i - 13], v)
+    elif i < 25:
+        m.angular_velocity_covariance[i - 16] = v
+    elif i < 28:
+        setattr(m.linear_acceleration, 'xyz'[i - 25], v)
+    else:
+        m.linear_acceleration_covariance[i - 28] = v
+
+
+def test_imu_doubles_are_the_wire_order():
+    m = Imu()
+    vals = RNG.normal(size=37)
+    for i, v in enumerate(vals):
+        _imu_set(m, i, float(v))
+    assert imu_doubles(m) == vals.tolist()
+    assert imu_doubles(m)[IMU_ACCEL_Z] == m.linear_acceleration.z
+    tpl = HeaderDoubles('imu_link', 37, imu_doubles(m))
+    m.header.frame_id = 'imu_link'
+    assert deserialize_message(tpl.message(0, {}), Imu) == m
