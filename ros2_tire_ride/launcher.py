@@ -26,6 +26,7 @@ and, unless one is set, a random ``ROS_DOMAIN_ID`` for itself and its children.
 """
 from __future__ import annotations
 
+import math
 import os
 import random
 import shutil
@@ -237,7 +238,7 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
     from .topics import SENSOR_LATENCY_NS
     end_s = CLOCK_START_S + float(duration)
     end_ns = int(round(end_s * 1e9))
-    road_ns = int(round(1e9 / float(values['road.sample_rate'])))
+    road_ns = math.ceil(1e9 / float(values['road.sample_rate']))    # (the grid's stamps are rounded to ns)
     rate_text = f'up to {clock_rate:g}x' if clock_rate > 0 else 'as fast as the nodes allow'
     nodes = 4 if observe else 3
     log(f'ros2_tire_ride demo: {nodes} nodes in lockstep, {duration:g} s simulated {rate_text}, '

@@ -10,8 +10,9 @@ instants the fixed lag still holds are estimated too, each with the lag it
 has.  If the bag holds the live node's own estimates (``ride/estimate``, a
 recording of the running suite), they are read beside the offline ones and
 compared at the same stamps (:attr:`BagEstimate.recorded`: with the same
-parameters they agree to rounding).  If the bag holds the truth (``ride/state`` of ``hybrid_model_node`` or
-``bag simulate``), the estimates are compared with it
+parameters they agree to rounding).  If the bag holds the truth
+(``ride/state`` of ``hybrid_model_node`` or ``bag simulate``), the estimates
+are compared with it
 (:func:`~ros2_tire_ride.model.observer.compare_on_grid`: T_z_lp and the road
 elevation in 0.5-20 Hz, the IRI of the true and the estimated road).
 With ``smooth`` the readings also go through the fixed-interval (RTS)
