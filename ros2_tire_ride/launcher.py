@@ -170,22 +170,30 @@ class Suite:
         self.stop()
 
     def stop(self, timeout=5.0):
-        """SIGINT to every child, SIGKILL to those still running ``timeout`` s later (the recorder:
-        RECORDER_STOP_S, a killed recorder leaves a bag to reindex); the return codes."""
-        for p in self.procs.values():
+        """SIGINT to every child, SIGKILL to those still running ``timeout`` s later; the return codes.
+        The recorder goes first, while the nodes still run: it drains what the middleware still holds for
+        it (a reliable writer's unacknowledged messages die with its process), and gets RECORDER_STOP_S (a
+        killed recorder leaves a bag to reindex)."""
+        rec = self.procs.get(RECORDER)
+        if rec is not None:
+            self._stop([rec], RECORDER_STOP_S)
+        self._stop([p for name, p in self.procs.items() if name != RECORDER], timeout)
+        for f in self._logs.values():
+            f.close()
+        return {n: p.returncode for n, p in self.procs.items()}
+
+    @staticmethod
+    def _stop(procs, timeout):
+        for p in procs:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGINT)
-        t0 = time.monotonic()
-        for name, p in self.procs.items():
-            deadline = t0 + (RECORDER_STOP_S if name == RECORDER else timeout)
+        deadline = time.monotonic() + timeout
+        for p in procs:
             try:
                 p.wait(max(deadline - time.monotonic(), 0.1))
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
-        for f in self._logs.values():
-            f.close()
-        return {n: p.returncode for n, p in self.procs.items()}
 
 
 def _counters(diag_msgs) -> dict:
