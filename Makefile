@@ -14,7 +14,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export MPLBACKEND := Agg
 PYTEST ?= -q -p no:cacheprovider
 
-.PHONY: demo test test-ros setup report bench figures colcon clean
+.PHONY: demo test test-ros slow setup report bench figures colcon clean
 
 demo: setup            ## the node demo: 4 nodes over DDS in lockstep, 60 s simulated, measured vs predicted, estimated vs true
 	$(VENV)/bin/tire-ride demo --params config/ride.yaml
@@ -25,6 +25,9 @@ test: setup            ## lint, then the whole test suite
 
 test-ros: setup        ## the node, bag and CLI tests only (what CI runs under Jazzy)
 	$(VENV)/bin/python -m pytest $(PYTEST) test/nodes test/bag test/cli test/test_packaging.py
+
+slow: setup            ## the slow machine: the live tests 3 times on one core beside a busy loop (~10 min each)
+	VENV=$(VENV) bash scripts/slow_machine.sh
 
 setup:
 	@ROS_DISTRO=$(ROS_DISTRO) VENV=$(VENV) bash scripts/setup_env.sh
@@ -37,6 +40,7 @@ bench: setup           ## every benchmark (ratios against baselines of the same 
 	$(VENV)/bin/python -m bench.bench_solvers
 	$(VENV)/bin/python -m bench.bench_roughness
 	$(VENV)/bin/python -m bench.bench_observer
+	$(VENV)/bin/python -m bench.bench_observer_node
 	$(VENV)/bin/python -m bench.bench_pipeline --sim
 	$(VENV)/bin/python -m bench.bench_pipeline
 	$(VENV)/bin/python -m bench.bench_bag

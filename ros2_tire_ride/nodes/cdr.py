@@ -6,7 +6,7 @@ RideState block cost about 48 us through the message object and 30 us as
 bytes, taking one about 51 us through ``deserialize_message`` and a few here
 (``bench/README.md``).  So the streams whose layout is a header followed by
 plain fields are encoded and decoded here, with :mod:`struct` and numpy
-views, in the middle's own format: XCDR1 little-endian (the encapsulation
+views, in the middleware's own format: XCDR1 little-endian (the encapsulation
 ``00 01 00 00``, each primitive aligned to its size from the payload's
 start, a string as uint32 length with its NUL, a sequence as uint32 count
 then its elements), which every ROS 2 subscriber reads whatever its host's
