@@ -217,8 +217,8 @@ class SpectralAnalysisNode(Node):
 
     # ---- samples
     def _on_state_raw(self, raw: bytes):
-        """ride/state read in place (nodes/cdr.py: a fifth of rclpy's deserialization); an encoding it does not
-        read (big-endian, XCDR2), or bytes it cannot, go through rclpy's."""
+        """ride/state read in place (nodes/cdr.py: a third of the time of rclpy's deserialization); an
+        encoding it does not read (big-endian, XCDR2), or bytes it cannot, go through rclpy's."""
         try:
             msg = self._state_cdr.decode(raw)
         except ValueError:
