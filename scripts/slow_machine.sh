@@ -18,10 +18,11 @@ status=0
 for i in $(seq 1 "$RUNS"); do
   export ROS_DOMAIN_ID=$(( (RANDOM % 90) + 10 ))
   start=$(date +%s)
+  commit=$(git log --oneline -1 | cut -c1-7)
   taskset -c "$CORE" "$VENV/bin/python" -m pytest -q -p no:cacheprovider -m ros "${@:-test}" > "$LOGDIR/slow_machine_$i.log" 2>&1
   rc=$?
   [ $rc -eq 0 ] || status=1
-  echo "run $i of $RUNS on core $CORE beside a busy loop ($(git log --oneline -1 | cut -c1-7)): exit $rc in $(( $(date +%s) - start )) s: $(tail -1 "$LOGDIR/slow_machine_$i.log")"
+  echo "run $i of $RUNS on core $CORE beside a busy loop ($commit): exit $rc in $(( $(date +%s) - start )) s: $(tail -1 "$LOGDIR/slow_machine_$i.log")"
 done
 echo "logs: $LOGDIR"
 exit $status
