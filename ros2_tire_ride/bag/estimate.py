@@ -114,7 +114,8 @@ def estimate_bag(path, values: dict, *, sensors=None, lag: float | None = None, 
                  warmup: float = 5.0, smooth: bool = False) -> BagEstimate:
     """Run the ride observer over the recorded sensors of ``path`` (module doc)."""
     t_wall = time.perf_counter()
-    stream = ObserverStream(values, sensors=sensors, lag=lag, hold_for_design=True, auto_build=True, record=smooth)
+    stream = ObserverStream(values, sensors=sensors, lag=lag, hold_for_design=True, auto_build=True, record=smooth,
+                            wait_for_speed=True)
     source = speed_source or values['observer.speed_source']
     est = []
     with BagReader(path) as bag:
@@ -128,8 +129,12 @@ def estimate_bag(path, values: dict, *, sensors=None, lag: float | None = None, 
         for name, typ, _t, raw in bag.messages(list(topics.values())):
             msg = bag.decode(raw, typ, name)
             if name == topics['speed']:
-                v = msg.twist.twist.linear.x if source == 'odom' else msg.speed
-                est += stream.push_speed(stamp_ns(msg.header.stamp), v)
+                t = stamp_ns(msg.header.stamp)
+                if source == 'odom':
+                    est += stream.push_speed(t, msg.twist.twist.linear.x)
+                else:                         # a road block has said the speed up to its last sample
+                    n = len(msg.elevation)
+                    est += stream.push_speed(t, msg.speed, t + int(round((max(n, 1) - 1) * msg.sample_period * 1e9)))
             else:
                 s, t = sensor_of[name], stamp_ns(msg.header.stamp)
                 if s == 'travel':

@@ -53,7 +53,14 @@ running design goes on and the swap happens at the next instant processed
 after :meth:`install`.  ``auto_build=True`` builds synchronously inside the
 push calls (offline).  A speed the parameters refuse (not finite, <= 0, at
 or above the ring's critical speed) is refused once (``refused_speeds``,
-:attr:`refused` says why) and the running design kept.
+:attr:`refused` says why) and the running design kept.  With
+``wait_for_speed`` (a node under simulated time, the offline tool) an
+instant also waits until the speed stream has reached it (``push_speed``'s
+``until_ns``: a road block its last sample, odometry its stamp), or until
+the readings are more than ``model.max_gap`` past it (a silent speed
+source), or :meth:`flush`: readings and speed come on other topics, and a
+reading that overtakes the speed message of its instant must not run at the
+old speed.
 """
 from __future__ import annotations
 
@@ -155,7 +162,7 @@ class ObserverStream:
 
     def __init__(self, values: Mapping, sensors: Sequence[str] | str | None = None, lag: float | None = None,
                  speed: float | None = None, *, hold_for_design: bool = False, auto_build: bool = False,
-                 record: bool = False):
+                 record: bool = False, wait_for_speed: bool = False):
         self.values = dict(values)
         if sensors is None:
             sensors = observer_sensors(self.values)
@@ -172,6 +179,10 @@ class ObserverStream:
         self.period_ns, self.lag_steps = stream_grid(self.rate, self.lag)
         self.noise = noise_from_values(self.values)
         self.hold_for_design = bool(hold_for_design)
+        #: an instant waits until the speed stream has reached it (``push_speed``'s ``until_ns``): under a
+        #: simulated clock the readings and the speed come on other topics, in either order
+        self.wait_for_speed = bool(wait_for_speed)
+        self._covered = None                       # the speed stream has reached this stamp (ns)
         self.auto_build = bool(auto_build)
         self.counters = _new_counters(self.sensors)
         #: with ``record``: (instant index, measurement row or None) of every step, what the filter used
@@ -251,10 +262,15 @@ class ObserverStream:
         self.counters['refused_speeds'] += 1
         return True
 
-    def push_speed(self, t_ns: int | None, speed: float) -> list:
-        """The speed (m/s) in force from ``t_ns`` on (None: from the start).  Returns released estimates."""
+    def push_speed(self, t_ns: int | None, speed: float, until_ns: int | None = None) -> list:
+        """The speed (m/s) in force from ``t_ns`` on (None: from the start); ``until_ns``: the source has
+        said everything up to there (a road block: its last sample; default ``t_ns``).  Returns released
+        estimates."""
         v = float(speed)
         t = -(2 ** 62) if t_ns is None else int(t_ns)
+        cov = t if until_ns is None else int(until_ns)
+        if self._covered is None or t < (self._speed_ts[-1] if self._speed_ts else t) or cov > self._covered:
+            self._covered = cov                    # (a source that went back starts again)
         last = self._last_pushed
         if last is None or v != last:
             ref = self.design.speed if self.design is not None else last
@@ -463,6 +479,9 @@ class ObserverStream:
             k = self._keys[0]
             if not self._ready(k, limit):
                 break
+            if self.wait_for_speed and limit is None and (self._covered is None or self._covered < k * self.period_ns) \
+                    and max(self._newest.values()) - k <= self.max_gap_steps:
+                break                             # the speed of this instant may still come
             if self.design is None:
                 if self.auto_build and self.needs_design() is not None:
                     self._auto(self.needs_design())

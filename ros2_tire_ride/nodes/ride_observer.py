@@ -41,8 +41,10 @@ clock the running design goes on and the new one is swapped in at the next
 instant.  On the wall clock an instant missing a sensor is processed once it
 is more than 2 sample periods older than the newest reading (and when all
 sensors went silent for 0.1 s); under simulated time once every sensor has
-a later reading.  Counters on ``/diagnostics`` (WARN when input was lost);
-under simulated time a lockstep consumer (progress: the newest instant
+a later reading and the speed source has reached it (a reading may overtake
+the road block or odometry message of its instant: it waits for it).
+Counters on ``/diagnostics`` (WARN when input was lost); under simulated
+time a lockstep consumer (progress: the newest instant
 processed).  ``sensors.*`` and ``observer.*`` are read-only at runtime.
 """
 from __future__ import annotations
@@ -109,7 +111,7 @@ class RideObserverNode(Node):
         self.params = SchemaParameters(self, OBSERVER_PARAMS, self._check, self._apply, READ_ONLY)
         v = self.params.values
         self.sim = bool(self.get_parameter('use_sim_time').value)
-        self.stream = ObserverStream(v, hold_for_design=self.sim)
+        self.stream = ObserverStream(v, hold_for_design=self.sim, wait_for_speed=self.sim)
         st = self.stream
         self.sensor_set = '+'.join(st.sensors)
         self.period_ns = st.period_ns
@@ -252,7 +254,7 @@ class RideObserverNode(Node):
                                           f'{REFUSAL_LOG_S:g} s)')
             return
         self._road_ns = t + int(round((max(n, 1) - 1) * msg.sample_period * 1e9))
-        self._after(self.stream.push_speed(t, msg.speed))
+        self._after(self.stream.push_speed(t, msg.speed, self._road_ns))
 
     def _on_odom(self, msg: Odometry):
         self._after(self.stream.push_speed(msg.header.stamp.sec * _NS + msg.header.stamp.nanosec,

@@ -291,6 +291,37 @@ def test_speed_change_held_for_the_design_swaps_at_the_first_instant_at_the_new_
     np.testing.assert_allclose(as_arrays(est2, r2.names)[0], as_arrays(est, r2.names)[0], rtol=0, atol=1e-9)
 
 
+def test_readings_that_overtake_their_speed_wait_for_it(values, truth):
+    """wait_for_speed (a node under simulated time: readings and speed on other topics): readings that
+    arrive before the speed message of their instant, here the change to V2 at instant 400, give the
+    estimates of the readings in stamp order; without it the swap comes where the message arrived."""
+    Y = matrix(truth, ('body',))[:800]
+    speeds = [(T0 + k * P, SPEED if k < 400 else V2) for k in range(0, 800, 4)]     # odometry every 20 ms
+
+    def run(wait, overtake):
+        s = ObserverStream(values, sensors=('body',), lag=LAG, hold_for_design=True, auto_build=True,
+                           wait_for_speed=wait)
+        out, pending = [], list(speeds)
+        for k in range(800):
+            t = T0 + k * P
+            late = overtake and 400 <= k < 440          # these speeds come 40 readings after their instant
+            while pending and pending[0][0] <= (t - 40 * P if late else t):
+                out += s.push_speed(*pending.pop(0))
+            out += s.push_reading('body', t, Y[k, 0])
+        for sp in pending:
+            out += s.push_speed(*sp)
+        return s, out + s.flush(tail=True)
+
+    s_ref, ref = run(True, False)
+    s_wait, got = run(True, True)
+    assert s_ref.counters['swaps'] == s_wait.counters['swaps'] == 1
+    assert [e.t_ns for e in got] == [e.t_ns for e in ref] and [e.speed for e in got] == [e.speed for e in ref]
+    np.testing.assert_array_equal(as_arrays(got, ref[0].values)[0], as_arrays(ref, ref[0].values)[0])
+    assert [e.speed for e in ref].index(V2) == 400
+    _, old = run(False, True)                           # the rule off: the swap 40 instants late
+    assert [e.speed for e in old].index(V2) > 400
+
+
 def test_speed_change_on_the_wall_clock_goes_on_and_swaps_after_install(values, truth):
     Y = matrix(truth, ('body',))[:800]
     s = stream(values)                                    # hold_for_design False

@@ -215,10 +215,12 @@ def offline(values, events, **overrides):
     """The offline stream fed the same events in the same order (what the node must give)."""
     v = dict(values)
     v.update(overrides)
-    s = ObserverStream(v, hold_for_design=True, auto_build=True)
+    s = ObserverStream(v, hold_for_design=True, auto_build=True, wait_for_speed=True)
     out = []
     for t, kind, val in events:
-        if kind in ('road', 'odom'):
+        if kind == 'road':                          # (the probe's blocks: 20 samples at 1 ms)
+            out += s.push_speed(t, val, t + 19_000_000)
+        elif kind == 'odom':
             out += s.push_speed(t, val)
         elif kind == 'offgrid':
             out += s.push_reading(val[0], t + 3000, val[1])
@@ -302,9 +304,10 @@ def test_speed_change_from_odometry_swaps_at_the_first_instant_at_the_new_speed(
         t_change = T0 + 300 * P
         events = reading_events(Y, ('body',), range(N), 'odom', ((T0, SPEED), (t_change, V2)))
         h.drive(events)
-        assert h.probe.spin_until(lambda: len(h.est) >= N - L, 60.0), (len(h.est), h.proc.output()[-3000:])
-        h.probe.spin_for(0.3)
+        # (the last instants after the last odometry message wait for the next one, offline as live)
         s, ref = offline(values, events, **{'observer.speed_source': 'odom'})
+        assert h.probe.spin_until(lambda: len(h.est) >= len(ref), 60.0), (len(h.est), h.proc.output()[-3000:])
+        h.probe.spin_for(0.3)
         assert s.counters['swaps'] == 1
         assert_estimates_equal(h.est, ref)
         speeds = [m.speed for m in h.est]
