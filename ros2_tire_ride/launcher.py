@@ -349,7 +349,8 @@ def _taken(got, allowance_ns: int) -> int:
     if not (got['states'] and got['est']):
         return 0
     m = got['states'][-1]
-    knot = _stamp(m) + round((len(m.t_z) - 1) * m.sample_period * 1e9)
+    from .topics import block_last_ns
+    knot = block_last_ns(_stamp(m), len(m.t_z), m.sample_period)
     return min(knot, _stamp(got['est'][-1]) + allowance_ns)
 
 
@@ -366,7 +367,8 @@ def _took_everything(got, end_ns: int, lag_ns: int) -> bool:
     if not got['states'] or not got['est']:
         return False
     m = got['states'][-1]
-    knot = _stamp(m) + round((len(m.t_z) - 1) * m.sample_period * 1e9)
+    from .topics import block_last_ns
+    knot = block_last_ns(_stamp(m), len(m.t_z), m.sample_period)
     return knot >= end_ns and _stamp(got['est'][-1]) >= _estimate_cutoff(end_ns, lag_ns)
 
 

@@ -45,6 +45,12 @@ def ride_state_fields(block) -> dict:
     return out
 
 
+def block_last_ns(t0_ns: int, n: int, sample_period: float) -> int:
+    """Stamp (ns) of the last of the ``n`` samples of a block (RoadProfile, RideState) stamped ``t0_ns``
+    at ``sample_period`` s (an empty block: its stamp)."""
+    return int(t0_ns) + int(round((max(int(n), 1) - 1) * float(sample_period) * 1e9))
+
+
 def signals_of(msg):
     """(n x 6 samples in SIGNALS order) of a RideState message (rclpy or rosbags)."""
     import numpy as np

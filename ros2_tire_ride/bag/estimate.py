@@ -30,7 +30,7 @@ import numpy as np
 
 from ..model.estimator import ObserverStream
 from ..model.observer import RideObserver, compare_on_grid
-from ..topics import ESTIMATE_FIELDS, SENSOR_TOPICS, truth_from_states
+from ..topics import ESTIMATE_FIELDS, SENSOR_TOPICS, block_last_ns, truth_from_states
 from .errors import BagError
 from .reader import BagReader, stamp_ns
 from .typestore import (
@@ -133,8 +133,7 @@ def estimate_bag(path, values: dict, *, sensors=None, lag: float | None = None, 
                 if source == 'odom':
                     est += stream.push_speed(t, msg.twist.twist.linear.x)
                 else:                         # a road block has said the speed up to its last sample
-                    n = len(msg.elevation)
-                    est += stream.push_speed(t, msg.speed, t + int(round((max(n, 1) - 1) * msg.sample_period * 1e9)))
+                    est += stream.push_speed(t, msg.speed, block_last_ns(t, len(msg.elevation), msg.sample_period))
             else:
                 s, t = sensor_of[name], stamp_ns(msg.header.stamp)
                 if s == 'travel':

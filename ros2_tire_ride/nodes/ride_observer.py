@@ -66,7 +66,7 @@ from ros2_tire_ride_msgs.msg import RideEstimate, RoadProfile
 from ..model.estimator import ObserverStream
 from ..model.integrator import block_fault
 from ..model.parameters import check_road_band, hybrid_from_flat
-from ..topics import ESTIMATE_FIELDS, SENSOR_LATENCY_NS, SENSOR_TOPICS
+from ..topics import ESTIMATE_FIELDS, SENSOR_LATENCY_NS, SENSOR_TOPICS, block_last_ns
 from .cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, header_double
 from .common import (
     ESTIMATE_TOPIC,
@@ -253,7 +253,7 @@ class RideObserverNode(Node):
                                           f'{self._malformed} refused so far (said at most every '
                                           f'{REFUSAL_LOG_S:g} s)')
             return
-        self._road_ns = t + int(round((max(n, 1) - 1) * msg.sample_period * 1e9))
+        self._road_ns = block_last_ns(t, n, msg.sample_period)
         self._after(self.stream.push_speed(t, msg.speed, self._road_ns))
 
     def _on_odom(self, msg: Odometry):
