@@ -23,8 +23,8 @@ test: setup            ## lint, then the whole test suite
 	$(VENV)/bin/ruff check ros2_tire_ride test bench launch
 	$(VENV)/bin/python -m pytest $(PYTEST) test
 
-test-ros: setup        ## the node, bag and CLI tests only (what CI runs under Jazzy)
-	$(VENV)/bin/python -m pytest $(PYTEST) test/nodes test/bag test/cli test/test_packaging.py
+test-ros: setup        ## the node, bag, CLI and CDR tests only (what CI runs under Jazzy)
+	$(VENV)/bin/python -m pytest $(PYTEST) test/nodes test/bag test/cli test/test_cdr.py test/test_packaging.py
 
 slow: setup            ## the slow machine: the live tests 3 times on one core beside a busy loop (~10 min each)
 	VENV=$(VENV) bash scripts/slow_machine.sh

@@ -24,7 +24,7 @@ __all__ = ['MSG_PACKAGE', 'SUITE_TOPICS', 'STREAM_TOPICS', 'ROAD_TOPIC', 'FORCE_
            'STATE_TOPIC', 'STATS_TOPIC', 'SPECTRUM_TOPIC', 'ROUGHNESS_TOPIC', 'ROAD_TYPE', 'STATE_TYPE',
            'STATS_TYPE', 'SPECTRUM_TYPE', 'ROUGHNESS_TYPE', 'WRENCH_TYPE', 'ACCEL_TYPE', 'CLOCK_TYPE',
            'IMU_TYPE', 'JOINT_STATE_TYPE', 'ESTIMATE_TYPE', 'ODOM_TYPE', 'IMU_TOPIC', 'HUB_IMU_TOPIC', 'TRAVEL_TOPIC',
-           'ESTIMATE_TOPIC', 'ESTIMATED_FORCE_TOPIC', 'ESTIMATED_ROAD_TOPIC',
+           'ESTIMATE_TOPIC', 'ESTIMATED_FORCE_TOPIC', 'ESTIMATED_ROAD_TOPIC', 'field_types',
            'msg_defs_dir', 'custom_types', 'suite_typestore', 'bag_typestore']
 
 MSG_PACKAGE = 'ros2_tire_ride_msgs'
@@ -117,6 +117,27 @@ def custom_types() -> dict:
         except Exception as exc:  # noqa: BLE001 - a broken .msg file is a user-visible problem
             raise BagError(path, f'cannot parse message definition: {exc}') from None
     return types
+
+
+#: rosbags base type -> its rosidl name (what rclpy's ``get_fields_and_field_types()`` says)
+_ROSIDL = {'float64': 'double', 'float32': 'float', 'bool': 'boolean', 'byte': 'octet', 'char': 'uint8'}
+
+
+def field_types(typestore, msgtype: str) -> dict:
+    """Field name -> rosidl type of ``msgtype`` (as rclpy's ``get_fields_and_field_types()``, without rclpy):
+    the layout :class:`~ros2_tire_ride.cdr.HeaderLayout` encodes and decodes."""
+    from rosbags.typesys.base import Nodetype
+
+    def name(node):
+        kind, arg = node
+        if kind == Nodetype.BASE:                         # (type, string bound)
+            return _ROSIDL.get(arg[0], arg[0]) + (f'<{arg[1]}>' if arg[1] else '')
+        if kind == Nodetype.NAME:
+            return arg.replace('/msg/', '/')
+        if kind == Nodetype.ARRAY:                        # (element, length)
+            return f'{name(arg[0])}[{arg[1]}]'
+        return f'sequence<{name(arg[0])}' + (f', {arg[1]}>' if arg[1] else '>')   # SEQUENCE: (element, bound)
+    return {field: name(node) for field, node in typestore.fielddefs[msgtype][1]}
 
 
 def suite_typestore(store: str = 'ROS2_KILTED'):

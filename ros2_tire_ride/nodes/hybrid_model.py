@@ -59,6 +59,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from ros2_tire_ride_msgs.msg import RideState, RoadProfile
 
+from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
 from ..model.integrator import IntegratorCounters, RideIntegrator, block_fault
 from ..model.modal import DEFAULT_OUTPUTS
@@ -66,7 +67,6 @@ from ..model.parameters import ParameterError, hybrid_from_flat
 from ..model.road_events import PLAUSIBLE_ELEVATION_M, PLAUSIBLE_SLOPE, plausibility_warnings
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
 from ..topics import ride_state_fields
-from .cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, imu_doubles
 from .common import (
     ACCEL_TOPIC,
     FORCE_TOPIC,
@@ -139,7 +139,7 @@ class HybridModelNode(Node):
         self._poll = self.create_timer(POLL_S, self._poll_pending, clock=steady)
         self._poll.cancel()
         self.diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        # the outputs published serialized (nodes/cdr.py: rclpy's message conversion costs more than the model)
+        # the outputs published serialized (cdr.py: rclpy's message conversion costs more than the model)
         self._state_cdr = HeaderLayout(RideState.get_fields_and_field_types())
         self._force_cdr = HeaderDoubles(self.contact_frame_id, 6)         # force x y z, torque x y z
         self._accel_cdr = HeaderDoubles(self.frame_id, 6)                 # linear x y z, angular x y z
@@ -159,7 +159,7 @@ class HybridModelNode(Node):
 
     def _sensor_publishers(self) -> list:
         """(publisher, message) per simulated sensor, in the sensor stream's order, reused for every reading:
-        a JointState, or an Imu as a serialized template (:class:`~.cdr.HeaderDoubles`)."""
+        a JointState, or an Imu as a serialized template (:class:`~ros2_tire_ride.cdr.HeaderDoubles`)."""
         out = []
         var = self.sensors.variance()
         for j, name in enumerate(self.sensors.names):
@@ -169,15 +169,9 @@ class HybridModelNode(Node):
                 m.header.frame_id = self.frame_id
                 out.append((self.create_publisher(JointState, TRAVEL_TOPIC, STREAM_QOS), m))
                 continue
-            m = Imu()
-            m.header.frame_id = self.imu_frame_id if name == 'body' else self.hub_frame_id
-            m.orientation_covariance[0] = -1.0             # no orientation, no angular velocity
-            m.angular_velocity_covariance[0] = -1.0
-            for i in (0, 4, 8):                             # the quarter car has no lateral motion:
-                m.linear_acceleration_covariance[i] = float(var[j])   # x, y read 0 with the same noise
+            frame = self.imu_frame_id if name == 'body' else self.hub_frame_id
             topic = IMU_TOPIC if name == 'body' else HUB_IMU_TOPIC
-            out.append((self.create_publisher(Imu, topic, STREAM_QOS),
-                        HeaderDoubles(m.header.frame_id, 37, imu_doubles(m))))
+            out.append((self.create_publisher(Imu, topic, STREAM_QOS), accelerometer_imu(frame, var[j])))
         return out
     # ---- parameters
     def _check(self, values):

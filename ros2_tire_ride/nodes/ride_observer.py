@@ -63,11 +63,11 @@ from sensor_msgs.msg import Imu, JointState
 
 from ros2_tire_ride_msgs.msg import RideEstimate, RoadProfile
 
+from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, header_double
 from ..model.estimator import ObserverStream
 from ..model.integrator import block_fault
 from ..model.parameters import check_road_band, hybrid_from_flat
 from ..topics import ESTIMATE_FIELDS, SENSOR_LATENCY_NS, SENSOR_TOPICS, block_last_ns
-from .cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, header_double
 from .common import (
     ESTIMATE_TOPIC,
     ESTIMATED_FORCE_TOPIC,
@@ -127,7 +127,7 @@ class RideObserverNode(Node):
         self.pub_est = self.create_publisher(RideEstimate, ESTIMATE_TOPIC, STREAM_QOS)
         self.pub_force = self.create_publisher(WrenchStamped, ESTIMATED_FORCE_TOPIC, STREAM_QOS)
         self.pub_road = self.create_publisher(RoadProfile, ESTIMATED_ROAD_TOPIC, STREAM_QOS)
-        # published serialized (nodes/cdr.py: rclpy's message conversion costs more than the filter step)
+        # published serialized (cdr.py: rclpy's message conversion costs more than the filter step)
         self._est_cdr = HeaderLayout(RideEstimate.get_fields_and_field_types())
         self._force_cdr = HeaderDoubles(self.contact_frame_id, 6)        # force x y z, torque x y z
         self._fields = [(f, f + '_std', name) for f, name in ESTIMATE_FIELDS.items()]
@@ -359,7 +359,7 @@ class RideObserverNode(Node):
 
 def imu_stamp_and_accel_z(raw: bytes) -> tuple:
     """(header stamp in ns, linear_acceleration.z) of a serialized sensor_msgs/Imu, read in place: the node
-    needs two numbers of 40, and building the message object costs more than the filter step (nodes/cdr.py).
+    needs two numbers of 40, and building the message object costs more than the filter step (cdr.py).
     Any other encoding is deserialized in full."""
     got = header_double(raw, IMU_ACCEL_Z)
     if got is not None:

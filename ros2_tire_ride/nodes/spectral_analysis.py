@@ -52,13 +52,13 @@ from rclpy.serialization import deserialize_message
 
 from ros2_tire_ride_msgs.msg import RideComfort, RideState, RideStatistics, RoadProfile, RoadRoughness, Spectrum
 
+from ..cdr import HeaderLayout
 from ..model.analyzer import AnalyzerCounters, RideAnalyzer
 from ..model.integrator import MAX_SAMPLE_PERIOD_S, block_fault
 from ..model.parameters import ParameterError, check_road_band, hybrid_from_flat
 from ..model.roughness import RoughnessAccumulator
 from ..model.statistics import SIGNAL_UNITS, SIGNALS, ride_prediction
 from ..topics import signals_of
-from .cdr import HeaderLayout
 from .common import (
     COMFORT_TOPIC,
     REPORT_QOS,
@@ -217,7 +217,7 @@ class SpectralAnalysisNode(Node):
 
     # ---- samples
     def _on_state_raw(self, raw: bytes):
-        """ride/state read in place (nodes/cdr.py: a third of the time of rclpy's deserialization); an
+        """ride/state read in place (cdr.py: a third of the time of rclpy's deserialization); an
         encoding it does not read (big-endian, XCDR2), or bytes it cannot, go through rclpy's."""
         try:
             msg = self._state_cdr.decode(raw)

@@ -1,4 +1,4 @@
-"""nodes/cdr.py against rclpy's own serialization: rclpy reads the message back from the bytes the nodes
+"""ros2_tire_ride/cdr.py against rclpy's own serialization: rclpy reads the message back from the bytes the nodes
 publish, and what they read in place is what rclpy deserializes, for every frame-id length (the header's
 padding to the next double) and sequence length (0 included), with random contents.  (Byte for byte they
 differ where nothing is read: Fast CDR leaves the padding unset and its buffer may run past the data, by
@@ -11,7 +11,7 @@ from geometry_msgs.msg import AccelStamped, WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu
 
-from ros2_tire_ride.nodes.cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, imu_doubles
+from ros2_tire_ride.cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu, imu_doubles
 from ros2_tire_ride_msgs.msg import RideEstimate, RideState
 
 RNG = np.random.default_rng(11)
@@ -131,3 +131,72 @@ def test_imu_doubles_are_the_wire_order():
     tpl = HeaderDoubles('imu_link', 37, imu_doubles(m))
     m.header.frame_id = 'imu_link'
     assert deserialize_message(tpl.message(0, {}), Imu) == m
+
+
+@pytest.mark.parametrize('cls', [RideState, RideEstimate])
+def test_many_messages_at_once_are_the_messages_one_by_one(cls):
+    """encode_many / messages (bag simulate's batches): row k is the message of stamp k, byte for byte, for
+    per-message and shared values; rclpy reads every row back."""
+    layout = HeaderLayout(cls.get_fields_and_field_types())
+    for frame_len, k, seq_len in ((0, 1, 0), (3, 5, 10), (9, 7, 1), (17, 4, 21)):
+        msgs = [random_message(cls, frame_len, seq_len) for _ in range(k)]
+        frame = msgs[0][0].header.frame_id
+        stamps = [int(RNG.integers(0, 2**31)) * 1_000_000_000 + int(RNG.integers(0, 10**9)) for _ in range(k)]
+        values = {}
+        for name, v in msgs[0][1].items():
+            if isinstance(v, str):
+                values[name] = v                                  # a string: one for all
+            elif isinstance(v, array.array):
+                values[name] = np.array([np.asarray(m[1][name]) for m in msgs]).reshape(k, seq_len)
+            else:
+                values[name] = np.array([m[1][name] for m in msgs])
+        rows = layout.encode_many(stamps, frame, values)
+        for i, (t_ns, row) in enumerate(zip(stamps, rows)):
+            one = {name: (v if isinstance(v, str) else v[i]) for name, v in values.items()}
+            assert row.tobytes() == layout.encode(t_ns, frame, one), (frame_len, seq_len, i)
+            m = deserialize_message(row.tobytes(), cls)
+            assert m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == t_ns
+        shared = {name: (v if isinstance(v, str) else v[0]) for name, v in values.items()}
+        rows = layout.encode_many(stamps, frame, shared)           # every value shared
+        assert all(r.tobytes() == layout.encode(t, frame, shared) for t, r in zip(stamps, rows))
+    assert layout.encode_many([], 'x', {n: 0 for n in layout.names}).shape[0] == 0
+    tpl = HeaderDoubles('tire_contact', 6, RNG.normal(size=6))
+    stamps = RNG.integers(0, 2**31 * 1_000_000_000, 9)
+    fx, fz = RNG.normal(size=9), RNG.normal(size=9)
+    rows = tpl.messages(stamps, {0: fx, 2: fz})
+    assert [r.tobytes() for r in rows] == [tpl.message(int(t), {0: float(x), 2: float(z)})
+                                           for t, x, z in zip(stamps, fx, fz)]
+    with pytest.raises(ValueError, match='outside builtin_interfaces/Time'):
+        tpl.messages([2**31 * 1_000_000_000], {})
+
+
+def test_accelerometer_imu_is_the_imu_the_suite_fills():
+    """The body/hub accelerometer's Imu (the hybrid node and bag simulate): REP 145's 'no orientation, no
+    angular velocity' (covariance[0] = -1), orientation the identity, the reading on z, its variance on
+    the diagonal of linear_acceleration_covariance."""
+    m = Imu()
+    m.header.frame_id = 'imu_link'
+    m.header.stamp.sec, m.header.stamp.nanosec = 12, 345
+    m.orientation.w = 1.0
+    m.orientation_covariance[0] = -1.0
+    m.angular_velocity_covariance[0] = -1.0
+    for i in (0, 4, 8):
+        m.linear_acceleration_covariance[i] = 2.5e-5
+    m.linear_acceleration.z = 9.81
+    raw = accelerometer_imu('imu_link', 2.5e-5).message(12_000_000_345, {IMU_ACCEL_Z: 9.81})
+    assert deserialize_message(raw, Imu) == m
+
+
+def test_field_types_from_the_typestore_are_rclpys():
+    """bag/typestore.field_types (what bag simulate builds its layouts from, without rclpy) says what rclpy's
+    message classes say, for the suite's own types and the standard ones it writes."""
+    from geometry_msgs.msg import Vector3
+    from sensor_msgs.msg import JointState
+
+    from ros2_tire_ride.bag.typestore import field_types, suite_typestore
+    from ros2_tire_ride_msgs.msg import RoadProfile, RoadRoughness, Spectrum
+    ts = suite_typestore()
+    for cls in (RideState, RideEstimate, RoadProfile, RoadRoughness, Spectrum, Imu, JointState, WrenchStamped,
+                Vector3):
+        msgtype = cls.__module__.split('.')[0] + '/msg/' + cls.__name__
+        assert field_types(ts, msgtype) == cls.get_fields_and_field_types(), msgtype

@@ -1,4 +1,4 @@
-"""The nodes' hot streams as serialized CDR, written and read in place (``publish(bytes)``, ``raw=True``).
+"""The suite's hot streams as serialized CDR, written and read in place (``publish(bytes)``, ``raw=True``).
 
 At the suite's rates a node spends more on rclpy's conversion between the
 Python message object and its C form than on the model: publishing a
@@ -10,15 +10,20 @@ views, in the middleware's own format: XCDR1 little-endian (the encapsulation
 ``00 01 00 00``, each primitive aligned to its size from the payload's
 start, a string as uint32 length with its NUL, a sequence as uint32 count
 then its elements), which every ROS 2 subscriber reads whatever its host's
-byte order.  ``test/nodes/test_cdr.py`` holds them to rclpy's own
+byte order.  ``test/test_cdr.py`` holds them to rclpy's own
 serialization, both ways, for every frame-id length and sequence length.
+No rclpy here: ``tire-ride bag simulate`` writes the node's messages with the
+same encoders, many at once (:meth:`HeaderLayout.encode_many`,
+:meth:`HeaderDoubles.messages`), and reads RoadProfile blocks in place.
 
 :class:`HeaderLayout`: a message ``std_msgs/Header header`` then primitives,
-strings and ``sequence<double>`` (RideState, RideEstimate), from the field
-types the message class gives (``get_fields_and_field_types()``).
+strings and ``sequence<double>`` (RideState, RideEstimate, RoadProfile), from the
+field types the message class gives (``get_fields_and_field_types()``, or
+``bag.typestore.field_types`` without rclpy).
 :class:`HeaderDoubles`: a header then doubles only (sensor_msgs/Imu,
 geometry_msgs/WrenchStamped, AccelStamped): a serialized template whose stamp
-and values are patched; :func:`header_double` reads one of them in place.
+and values are patched (:func:`accelerometer_imu`: the suite's accelerometer
+Imu); :func:`header_double` reads one of them in place.
 Other encodings (big-endian, XCDR2) are not read here: :meth:`HeaderLayout.decode`
 and :func:`header_double` return None for them and the caller deserializes
 in full.
@@ -29,7 +34,8 @@ import struct
 
 import numpy as np
 
-__all__ = ['HeaderDoubles', 'HeaderLayout', 'StampedView', 'CDR_LE', 'IMU_ACCEL_Z', 'header_double', 'imu_doubles']
+__all__ = ['HeaderDoubles', 'HeaderLayout', 'StampedView', 'CDR_LE', 'IMU_ACCEL_Z', 'accelerometer_imu',
+           'header_double', 'imu_doubles']
 
 CDR_LE = b'\x00\x01\x00\x00'
 _NS = 1_000_000_000
@@ -51,6 +57,16 @@ def _header(stamp_ns: int, frame_id: str) -> bytes:
     sec, nsec = divmod(int(stamp_ns), _NS)
     fid = frame_id.encode() + b'\x00'
     return CDR_LE + struct.pack('<iII', sec, nsec, len(fid)) + fid
+
+
+def _put_stamps(out: np.ndarray, stamps: np.ndarray) -> None:
+    """builtin_interfaces/Time of each stamp (ns) into bytes 4-11 of each row (int32 sec, uint32 nanosec)."""
+    sec, nsec = np.divmod(stamps, _NS)
+    if sec.size and (sec.min() < -2**31 or sec.max() >= 2**31):
+        raise ValueError(f'stamps: {int(stamps.min())} .. {int(stamps.max())} ns is outside builtin_interfaces/Time '
+                         '(int32 seconds)')
+    out[:, 4:8] = sec.astype('<i4')[:, None].view(np.uint8)
+    out[:, 8:12] = nsec.astype('<u4')[:, None].view(np.uint8)
 
 
 class _Stamp:
@@ -81,17 +97,19 @@ class _Plan:
     struct format of everything but the sequences' elements (the padding as pad bytes, the elements'
     room as pad bytes too), the elements' byte offsets, the total size."""
 
-    __slots__ = ('fmt', 'size', 'arrays', 'lengths')
+    __slots__ = ('fmt', 'size', 'arrays', 'lengths', 'primitives')
 
     def __init__(self, fields, frame_len: int, lengths: tuple):
         fmt = ['<4siII', f'{frame_len}s']
         off = 12 + frame_len                              # payload offset (after the 4-byte encapsulation)
-        arrays, it = [], iter(lengths)
+        arrays, primitives, it = [], [], iter(lengths)
         for name, kind, code, size in fields:
             if kind == 'p':
                 pad = _pad(off, size)
                 fmt.append(f'{pad}x{code}')
-                off += pad + size
+                off += pad
+                primitives.append((name, 4 + off, code))
+                off += size
             elif kind == 's':
                 n = next(it)                              # bytes with the NUL
                 pad = _pad(off, 4)
@@ -111,6 +129,7 @@ class _Plan:
         self.fmt = struct.Struct(''.join(fmt))
         self.size = 4 + off
         self.arrays = arrays
+        self.primitives = primitives                      # (name, byte offset, struct code)
         self.lengths = lengths
 
 
@@ -152,6 +171,37 @@ class HeaderLayout:
     def encode(self, stamp_ns: int, frame_id: str, values: dict) -> bytes:
         """The serialized message (``values``: every field by name; a sequence as anything
         ``np.asarray(..., float)`` takes, a string as str)."""
+        return bytes(self._encode(stamp_ns, frame_id, values)[1])
+
+    def encode_many(self, stamps_ns, frame_id: str, values: dict) -> np.ndarray:
+        """K messages of one shape at once, as the rows of a (K, bytes) uint8 array: row k is
+        :meth:`encode` of stamp k (``values``: a primitive as a scalar or K values, a sequence as a (K, n)
+        array or one n-sequence for all, a string as one str for all)."""
+        stamps = np.asarray(stamps_ns, np.int64).reshape(-1)
+        k = stamps.size
+        per = {}
+        for name, kind, _code, _size in self.fields:
+            v = values[name]
+            if kind == 'a':
+                v = np.asarray(v, '<f8')
+                per[name] = np.ascontiguousarray(np.broadcast_to(v, (k, v.shape[-1]) if v.ndim else (k, 0)))
+            elif kind == 'p':
+                per[name] = np.broadcast_to(np.asarray(v), (k,))
+        if k == 0:
+            return np.empty((0, 0), np.uint8)
+        first = {name: (per[name][0] if name in per else values[name]) for name in self.names}
+        plan, row = self._encode(int(stamps[0]), frame_id, first)
+        out = np.empty((k, plan.size), np.uint8)
+        out[:] = np.frombuffer(row, np.uint8)
+        _put_stamps(out, stamps)
+        for name, off, code in plan.primitives:
+            col = np.ascontiguousarray(per[name], '<' + code)[:, None].view(np.uint8)
+            out[:, off:off + col.shape[1]] = col
+        for name, off, n in plan.arrays:
+            out[:, off:off + 8 * n] = per[name].view(np.uint8)
+        return out
+
+    def _encode(self, stamp_ns: int, frame_id: str, values: dict) -> tuple:
         fid = frame_id.encode() + b'\x00'
         sec, nsec = divmod(int(stamp_ns), _NS)
         args = [CDR_LE, sec, nsec, len(fid), fid]
@@ -173,7 +223,7 @@ class HeaderLayout:
         plan.fmt.pack_into(buf, 0, *args)
         for name, off, n in plan.arrays:
             buf[off:off + 8 * n] = arrays[name].tobytes()
-        return bytes(buf)
+        return plan, buf
 
     def decode(self, raw) -> StampedView | None:
         """The message read in place (None if ``raw`` is not little-endian XCDR1); ValueError if it is
@@ -264,6 +314,30 @@ class HeaderDoubles:
         for i, v in values.items():
             struct.pack_into('<d', buf, first + 8 * i, v)
         return bytes(buf)
+
+    def messages(self, stamps_ns, values: dict) -> np.ndarray:
+        """K messages at once, as the rows of a (K, bytes) uint8 array: row k is :meth:`message` of stamp k
+        with the doubles ``{index: K values}``."""
+        stamps = np.asarray(stamps_ns, np.int64).reshape(-1)
+        out = np.empty((stamps.size, len(self._buf)), np.uint8)
+        out[:] = np.frombuffer(bytes(self._buf), np.uint8)
+        _put_stamps(out, stamps)
+        for i, v in values.items():
+            off = self._first + 8 * i
+            out[:, off:off + 8] = np.ascontiguousarray(np.broadcast_to(v, stamps.shape), '<f8')[:, None].view(np.uint8)
+        return out
+
+
+def accelerometer_imu(frame_id: str, variance: float) -> HeaderDoubles:
+    """sensor_msgs/Imu of a vertical accelerometer as the suite fills it: no orientation and no angular
+    velocity (covariance[0] = -1, REP 145), linear_acceleration.z the reading (:data:`IMU_ACCEL_Z`), x and y
+    read 0 with the same noise (the quarter car has no lateral motion): ``variance`` on the diagonal."""
+    d = np.zeros(37)
+    d[3] = 1.0                                  # orientation w
+    d[4] = -1.0                                 # orientation_covariance[0]
+    d[16] = -1.0                                # angular_velocity_covariance[0]
+    d[[28, 32, 36]] = float(variance)           # linear_acceleration_covariance 0, 4, 8
+    return HeaderDoubles(frame_id, 37, d)
 
 
 def imu_doubles(m) -> list:
