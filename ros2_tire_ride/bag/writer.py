@@ -23,6 +23,7 @@ import time
 from io import StringIO
 from pathlib import Path
 
+import numpy as np
 from rosbags.interfaces import (
     Connection,
     ConnectionExtRosbag2,
@@ -82,6 +83,7 @@ class _McapFile:
         from mcap.writer import CompressionType, Writer
         self.file = open(path, 'xb')
         self.writer = Writer(self.file, chunk_size=chunk_size, compression=CompressionType.NONE)
+        self.chunk_size = chunk_size
         self.writer.start('ros2', 'ros2_tire_ride')
         self.schemas: dict[str, int] = {}
         self.channels: dict[int, int] = {}
@@ -105,6 +107,57 @@ class _McapFile:
         pos = self.file.tell()
         if pos != self._pos:
             self._pos, self._unflushed = pos, 0
+
+    def write_many(self, connection: Connection, timestamps, rows) -> None:
+        """Messages of one size at once (``rows``: a C-contiguous (K, bytes) uint8 array; ``timestamps``: K ns):
+        the same file, byte for byte, as :meth:`write` of each in turn (``test/bag/test_bag_io.py``), with
+        their records built by numpy.  mcap's Writer has no batch call, so this fills its open chunk and
+        statistics the way ``Writer.add_message`` does (mcap is pinned to the version this was written and
+        tested against, requirements-common.txt)."""
+        from mcap.opcode import Opcode
+        from mcap.records import MessageIndex
+        w = self.writer
+        chunk, stats = w._Writer__chunk_builder, w._Writer__statistics
+        channel = self.channels[connection.id]
+        k, size = rows.shape
+        if k == 0:
+            return
+        stamps = np.asarray(timestamps, np.uint64)
+        rec = np.empty(k, np.dtype([('op', 'u1'), ('len', '<u8'), ('channel', '<u2'), ('sequence', '<u4'),
+                                    ('log_time', '<u8'), ('publish_time', '<u8'), ('data', 'u1', (size,))]))
+        rec['op'], rec['len'], rec['channel'], rec['sequence'] = Opcode.MESSAGE, 22 + size, channel, 0
+        rec['log_time'] = rec['publish_time'] = stamps
+        rec['data'] = rows
+        raw = memoryview(rec.view(np.uint8))
+        step = rec.itemsize
+        t_list = stamps.tolist()
+        i = 0
+        while i < k:
+            # messages up to the one after which the chunk exceeds chunk_size (add_message then closes it)
+            room = self.chunk_size - chunk.count
+            j = min(k, i + (room // step + 1 if room >= 0 else 1))
+            part = t_list[i:j]
+            base = chunk.count
+            index = chunk.message_indices.get(channel)
+            if not index:
+                index = chunk.message_indices[channel] = MessageIndex(channel_id=channel, records=[])
+            index.records.extend(zip(part, range(base, base + step * (j - i), step)))
+            lo, hi = min(part), max(part)
+            chunk.message_start_time = lo if chunk.num_messages == 0 else min(chunk.message_start_time, lo)
+            chunk.message_end_time = max(chunk.message_end_time, hi)
+            chunk.num_messages += j - i
+            stats.message_start_time = lo if stats.message_count == 0 else min(stats.message_start_time, lo)
+            stats.message_end_time = max(stats.message_end_time, hi)
+            stats.channel_message_counts[channel] += j - i
+            stats.message_count += j - i
+            chunk.record_writer.write(raw[i * step:j * step])
+            self._unflushed += (j - i) * step
+            if chunk.count > self.chunk_size:
+                w._Writer__finalize_chunk()
+                pos = self.file.tell()
+                if pos != self._pos:
+                    self._pos, self._unflushed = pos, 0
+            i = j
 
     def size(self) -> int:
         """Bytes of the file: on disk (or in the buffer) plus the open chunk."""
@@ -338,6 +391,31 @@ class BagWriter:
         if timestamp > f.end:
             f.end = timestamp
         self.counts[connection.id] += 1
+
+    def write_many(self, connection: Connection, timestamps, rows) -> None:
+        """Serialized messages of one size at once: ``rows`` a (K, bytes) uint8 array, a message per row, at
+        ``timestamps`` (K ns); the bag is the one :meth:`write` of each in turn makes.  MCAP without
+        splitting: records built by numpy (:meth:`_McapFile.write_many`); otherwise message by message."""
+        rows = np.ascontiguousarray(rows, np.uint8)
+        stamps = np.asarray(timestamps, np.int64).reshape(-1)
+        if rows.ndim != 2 or rows.shape[0] != stamps.size:
+            raise ValueError(f'rows: {stamps.size} messages wanted as a 2-D array, got shape {rows.shape}')
+        if not stamps.size:
+            return
+        f = self._current
+        if self.storage_id != 'mcap' or self.max_bag_size or self.max_bag_duration_ns:
+            for t, row in zip(stamps.tolist(), rows):
+                self.write(connection, t, row.tobytes())
+            return
+        f.storage.write_many(connection, stamps, rows)
+        k, n = rows.shape
+        f.count += k
+        f.counts[connection.id] = f.counts.get(connection.id, 0) + k
+        f.bytes += k * n
+        self.bytes_written += k * n
+        f.start = min(f.start, int(stamps.min()))
+        f.end = max(f.end, int(stamps.max()))
+        self.counts[connection.id] += k
 
     def _file_size(self, f: BagFile) -> int:
         """Bytes of the current file: on disk plus the MCAP chunk still in memory (sqlite: data + overhead)."""

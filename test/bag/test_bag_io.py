@@ -295,6 +295,53 @@ def test_split_by_size_and_by_duration(tmp_path):
     assert bag_info(bag)['message_count'] == 2 * 1000 + 10
 
 
+@pytest.mark.parametrize('storage, split', [('mcap', 0), ('mcap', 40_000), ('sqlite3', 0)])
+def test_messages_written_at_once_make_the_bag_written_one_by_one(tmp_path, storage, split):
+    """BagWriter.write_many (bag simulate's batches; MCAP records built by numpy inside mcap's open chunk)
+    against write of each message in turn: the same files, byte for byte, and the same metadata.yaml, over
+    chunks of 3000 bytes that batches fill and overflow, empty and one-message batches, single writes
+    between them, three topics of other sizes; with splitting and for sqlite3 the message-by-message path."""
+    rng = np.random.default_rng(5)
+    plan, t = [], 1_000_000_000
+    for _ in range(60):
+        topic, size, k = int(rng.integers(0, 3)), (40, 97, 300)[int(rng.integers(0, 3))], int(rng.integers(0, 40))
+        stamps = t + np.cumsum(rng.integers(0, 3_000_000, k)).astype(np.int64)
+        t = int(stamps[-1]) if k else t
+        plan.append((topic, bool(rng.integers(0, 4) == 0), stamps, rng.integers(0, 256, (k, size), np.uint8)))
+    bags = {}
+    for how in ('many', 'one'):
+        bag = tmp_path / how / 'bag'               # (the name is in the files)
+        with BagWriter(bag, storage=storage, distro='jazzy', chunk_size=3000, max_bag_size=split) as w:
+            conns = [w.add_connection(f'/t{i}', STATE_TYPE, [default_qos(10)]) for i in range(3)]
+            for topic, single, stamps, rows in plan:
+                if how == 'many' and not single:
+                    w.write_many(conns[topic], stamps, rows)
+                else:
+                    for ts_, row in zip(stamps.tolist(), rows):
+                        w.write(conns[topic], ts_, row.tobytes())
+        bags[how] = bag
+    contents = {}
+    for how, bag in bags.items():
+        contents[how] = {p.name: p.read_bytes() for p in bag.iterdir() if p.suffix != '.db3'}   # (sqlite: pages)
+    assert contents['many'].keys() == contents['one'].keys()
+    assert len(contents['one']) >= (4 if split else 1 if storage == 'sqlite3' else 2)     # split: 3+ files
+    for name, data in contents['many'].items():
+        assert data == contents['one'][name], name
+    if storage == 'mcap' and not split:
+        from mcap.reader import make_reader
+        with open(bags['many'] / 'bag_0.mcap', 'rb') as fh:
+            assert make_reader(fh).get_summary().statistics.chunk_count > 20     # batches across chunks
+    with BagReader(bags['many']) as r:
+        got = [(topic, t_ns, bytes(raw)) for topic, _, t_ns, raw in r.messages()]
+    want = sorted(((f'/t{topic}', t_ns, row.tobytes()) for topic, _, stamps, rows in plan
+                   for t_ns, row in zip(stamps.tolist(), rows)), key=lambda m: m[1])
+    assert sorted(got, key=lambda m: m[1]) == want
+    with BagWriter(tmp_path / 'bad', storage=storage) as w:
+        c = w.add_connection('/t', STATE_TYPE)
+        with pytest.raises(ValueError, match='3 messages wanted as a 2-D array'):
+            w.write_many(c, [1, 2, 3], np.zeros((2, 8), np.uint8))
+
+
 def test_finished_split_files_survive_an_unfinished_one(tmp_path):
     """After a split, metadata.yaml lists the finished files: readable even if the writer never closes."""
     bag = tmp_path / 'crash'
