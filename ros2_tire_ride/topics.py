@@ -45,6 +45,25 @@ def ride_state_fields(block) -> dict:
     return out
 
 
+def ride_state_rows(blocks) -> tuple:
+    """(stamps ns, fields) of RideBlocks of one length for :meth:`~ros2_tire_ride.cdr.HeaderLayout.encode_many`:
+    :func:`ride_state_fields` of each block, a field as K values or a (K, n) array."""
+    import numpy as np
+    first = blocks[0]
+    index = {name: j for j, name in enumerate(first.names)}
+    Y = np.stack([b.y for b in blocks])
+    out = {'sample_period': np.array([b.h for b in blocks], float),
+           'sequence': np.array([b.sequence for b in blocks], np.uint64),
+           'speed': np.array([b.speed for b in blocks], float),
+           'omega_bar': np.array([b.omega_bar for b in blocks], float),
+           'road_speed': np.array([b.road_speed for b in blocks], float),
+           'bridged': np.array([b.bridged for b in blocks], np.uint32),
+           'road_elevation': np.stack([b.u for b in blocks]).astype(float)}
+    for field, name in STATE_FIELDS.items():
+        out[field] = np.ascontiguousarray(Y[:, :, index[name]])
+    return np.array([b.t0_ns for b in blocks], np.int64), out
+
+
 def block_last_ns(t0_ns: int, n: int, sample_period: float) -> int:
     """Stamp (ns) of the last of the ``n`` samples of a block (RoadProfile, RideState) stamped ``t0_ns``
     at ``sample_period`` s (an empty block: its stamp)."""

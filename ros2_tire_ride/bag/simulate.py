@@ -21,7 +21,10 @@ decimation filter, and the simulated sensors the parameters switch on
 (``sensors.imu``, ``sensors.hub``, ``sensors.travel``: ``imu/data``, ``hub/imu``,
 ``suspension/travel``, the node's :class:`~ros2_tire_ride.model.sensors.SensorStream`
 with the same seed), in the road topic's namespace; message times in the bag
-are the header stamps.
+are the header stamps.  The messages are the node's own bytes: serialized by
+the encoders the node publishes with (:mod:`ros2_tire_ride.cdr`), a batch at a
+time, and written a topic's batch at once (:meth:`BagWriter.write_many`); the
+travel sensor's JointState goes through rosbags' serializer.
 """
 from __future__ import annotations
 
@@ -32,20 +35,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
 from ..model.integrator import RideIntegrator
 from ..model.modal import DEFAULT_OUTPUTS
 from ..model.parameters import ParameterError
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
-from ..topics import ride_state_fields
+from ..topics import SENSOR_TOPICS, ride_state_rows
 from .errors import BagError
 from .reader import BagReader, stamp_ns
 from .typestore import (
     ACCEL_TOPIC,
     ACCEL_TYPE,
     FORCE_TOPIC,
-    HUB_IMU_TOPIC,
-    IMU_TOPIC,
     IMU_TYPE,
     JOINT_STATE_TYPE,
     ROAD_TOPIC,
@@ -54,11 +56,12 @@ from .typestore import (
     STATE_TYPE,
     TRAVEL_TOPIC,
     WRENCH_TYPE,
+    field_types,
     suite_typestore,
 )
 from .writer import BagWriter, default_qos
 
-__all__ = ['simulate_bag', 'SimulationSummary', 'node_parameter', 'OutputEncoder']
+__all__ = ['simulate_bag', 'SimulationSummary', 'node_parameter', 'OutputWriter']
 
 BATCH_SAMPLES = 2000       # road samples integrated in one call at most
 
@@ -81,57 +84,74 @@ def node_parameter(params_file, node: str, name: str, default):
     return value
 
 
-class OutputEncoder:
-    """Serializes the integrator's blocks and samples into the node's messages (rosbags CDR)."""
+class OutputWriter:
+    """The node's output messages of each integrated batch, serialized at once with the node's own encoders
+    (:mod:`ros2_tire_ride.cdr`: the same bytes as the node publishes) and written to the bag."""
 
-    def __init__(self, typestore, frame_id: str = 'base_link', contact_frame_id: str = 'tire_contact'):
-        self.ts = typestore
-        T = typestore.types
-        self.Time, self.Header = T['builtin_interfaces/msg/Time'], T['std_msgs/msg/Header']
-        self.Vector3 = T['geometry_msgs/msg/Vector3']
-        self.Wrench, self.WrenchStamped = T['geometry_msgs/msg/Wrench'], T[WRENCH_TYPE]
-        self.Accel, self.AccelStamped = T['geometry_msgs/msg/Accel'], T[ACCEL_TYPE]
-        self.RideState = T[STATE_TYPE]
-        self.frame_id, self.contact_frame_id = frame_id, contact_frame_id
-        self.sensor_frames = {'body': 'imu_link', 'hub': 'hub_link'}
-        self._zero = self.Vector3(x=0.0, y=0.0, z=0.0)
+    def __init__(self, w: BagWriter, ns: str, qos, frame_id: str = 'base_link',
+                 contact_frame_id: str = 'tire_contact', stream: SensorStream | None = None,
+                 sensor_frames: dict | None = None):
+        ts = w.typestore
+        self.w, self.ts, self.frame_id, self.stream = w, ts, frame_id, stream
+        self.c_force = w.add_connection(ns + FORCE_TOPIC, WRENCH_TYPE, qos)
+        self.c_accel = w.add_connection(ns + ACCEL_TOPIC, ACCEL_TYPE, qos)
+        self.c_state = w.add_connection(ns + STATE_TOPIC, STATE_TYPE, qos)
+        self.state = HeaderLayout(field_types(ts, STATE_TYPE))
+        self.force = HeaderDoubles(contact_frame_id, 6)          # force x y z, torque x y z
+        self.accel = HeaderDoubles(frame_id, 6)                  # linear x y z, angular x y z
+        frames = {'body': 'imu_link', 'hub': 'hub_link', **(sensor_frames or {})}
+        self.sensors = []                                        # (connection, Imu template or None: travel)
+        for name, var in zip(stream.names if stream else (), stream.variance() if stream else ()):
+            if name == 'travel':
+                self.sensors.append((w.add_connection(ns + TRAVEL_TOPIC, JOINT_STATE_TYPE, qos), None))
+            else:
+                self.sensors.append((w.add_connection(ns + SENSOR_TOPICS[name], IMU_TYPE, qos),
+                                     accelerometer_imu(frames[name], var)))
 
-    def _header(self, ns: int, frame: str):
-        return self.Header(stamp=self.Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame)
+    def write(self, res) -> None:
+        """The RideBlocks and decimated RideSamples of one push (a
+        :class:`~ros2_tire_ride.model.integrator.PushResult`)."""
+        blocks, samples = res.blocks, res.samples
+        for group in _runs(blocks, lambda a, b: a.y.shape[0] == b.y.shape[0]):
+            stamps, fields = ride_state_rows(group)
+            self.w.write_many(self.c_state, stamps, self.state.encode_many(stamps, self.frame_id, fields))
+        if self.stream is not None:
+            for run in _runs(blocks, lambda a, b: b.t0_ns == a.t0_ns + a.y.shape[0] * self.stream.h_ns):
+                readings = self.stream.push(run[0].t0_ns, np.concatenate([b.y for b in run]), run[0].names)
+                if readings:
+                    self._readings(np.array([t for t, _ in readings], np.int64), np.array([v for _, v in readings]))
+        if samples:
+            names = samples[0].names
+            stamps = np.array([s.t_ns for s in samples], np.int64)
+            Y = np.array([s.y for s in samples])
+            tx, tz, a_s = (Y[:, names.index(n)] for n in ('T_x', 'T_z', 'a_s'))
+            self.w.write_many(self.c_force, stamps, self.force.messages(stamps, {0: tx, 2: tz}))
+            self.w.write_many(self.c_accel, stamps, self.accel.messages(stamps, {2: a_s}))
 
-    def state(self, block) -> tuple[int, bytes]:
-        """(stamp ns, RideState bytes) of a RideBlock."""
-        m = self.RideState(header=self._header(block.t0_ns, self.frame_id), **ride_state_fields(block))
-        return block.t0_ns, bytes(self.ts.serialize_cdr(m, STATE_TYPE))
+    def _readings(self, stamps, values) -> None:
+        for j, (conn, imu) in enumerate(self.sensors):
+            if imu is not None:
+                self.w.write_many(conn, stamps, imu.messages(stamps, {IMU_ACCEL_Z: values[:, j]}))
+                continue
+            JointState = self.ts.types[JOINT_STATE_TYPE]          # the travel sensor: rosbags' serializer
+            Header, Time = self.ts.types['std_msgs/msg/Header'], self.ts.types['builtin_interfaces/msg/Time']
+            for t_ns, v in zip(stamps.tolist(), values[:, j].tolist()):
+                m = JointState(header=Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000),
+                                             frame_id=self.frame_id), name=['suspension'],
+                               position=np.array([v]), velocity=np.zeros(0), effort=np.zeros(0))
+                self.w.write(conn, t_ns, bytes(self.ts.serialize_cdr(m, JOINT_STATE_TYPE)))
 
-    def sample(self, s) -> tuple[int, bytes, bytes]:
-        """(stamp ns, WrenchStamped bytes, AccelStamped bytes) of a decimated RideSample."""
-        V, ser = self.Vector3, self.ts.serialize_cdr
-        w = self.WrenchStamped(header=self._header(s.t_ns, self.contact_frame_id),
-                               wrench=self.Wrench(force=V(x=s['T_x'], y=0.0, z=s['T_z']), torque=self._zero))
-        a = self.AccelStamped(header=self._header(s.t_ns, self.frame_id),
-                              accel=self.Accel(linear=V(x=0.0, y=0.0, z=s['a_s']), angular=self._zero))
-        return s.t_ns, bytes(ser(w, WRENCH_TYPE)), bytes(ser(a, ACCEL_TYPE))
 
-    def imu(self, t_ns: int, value: float, frame: str, variance: float) -> bytes:
-        """sensor_msgs/Imu of a vertical accelerometer reading, as the node fills it."""
-        T = self.ts.types
-        cov = np.zeros(9)
-        cov[[0, 4, 8]] = variance
-        unknown = np.zeros(9)
-        unknown[0] = -1.0
-        m = T[IMU_TYPE](header=self._header(t_ns, frame), orientation=T['geometry_msgs/msg/Quaternion'](
-            x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=unknown, angular_velocity=self._zero,
-            angular_velocity_covariance=unknown.copy(), linear_acceleration=self.Vector3(x=0.0, y=0.0, z=float(value)),
-            linear_acceleration_covariance=cov)
-        return bytes(self.ts.serialize_cdr(m, IMU_TYPE))
-
-    def travel(self, t_ns: int, value: float) -> bytes:
-        """sensor_msgs/JointState of a suspension-travel reading (joint ``suspension``)."""
-        m = self.ts.types[JOINT_STATE_TYPE](header=self._header(t_ns, self.frame_id), name=['suspension'],
-                                            position=np.array([float(value)]), velocity=np.zeros(0),
-                                            effort=np.zeros(0))
-        return bytes(self.ts.serialize_cdr(m, JOINT_STATE_TYPE))
+def _runs(items, together):
+    """``items`` cut into runs of consecutive ones for which ``together(previous, next)`` holds."""
+    run = []
+    for x in items:
+        if run and not together(run[-1], x):
+            yield run
+            run = []
+        run.append(x)
+    if run:
+        yield run
 
 
 @dataclass
@@ -180,6 +200,15 @@ def simulate_bag(road_bag, values: dict, out_bag, *, topic: str | None = None, s
         raise
 
 
+def _road_message(layout: HeaderLayout, raw):
+    """A RoadProfile read in place (:mod:`ros2_tire_ride.cdr`), or None: rosbags deserializes it (an encoding
+    not read in place) or says what is wrong with it."""
+    try:
+        return layout.decode(raw)
+    except ValueError:
+        return None
+
+
 class _Batch:
     """Consecutive road blocks that continue each other, integrated in one call."""
 
@@ -194,7 +223,7 @@ class _Batch:
         return (self.n + z.size <= BATCH_SAMPLES and msg.speed == last_m.speed
                 and msg.sample_period == last_m.sample_period and msg.sequence == last_m.sequence + last_n
                 and abs(t0 - last_t0 - last_n * msg.sample_period * 1e9) < 1.0
-                and np.isfinite(z).all() and np.isfinite(zd).all())
+                and math.isfinite(z.sum() + zd.sum()))      # (a finite sum that overflows only cuts the batch)
 
     def add(self, msg, t0: int, z, zd):
         self.parts.append((t0, msg, z, zd))
@@ -207,8 +236,11 @@ class _Batch:
         if len(self.parts) == 1:
             res = integ.push_block(t0, m0.sample_period, self.parts[0][2], self.parts[0][3], m0.speed, m0.sequence)
         else:
-            t_ns = np.concatenate([p[0] + np.round(np.arange(p[2].size) * (p[1].sample_period * 1e9)).astype(np.int64)
-                                   for p in self.parts])
+            # each sample at its own block's stamp plus its index times the period, as one block alone has it
+            sizes = np.array([p[2].size for p in self.parts])
+            first = np.repeat(np.cumsum(sizes) - sizes, sizes)
+            t_ns = np.repeat(np.array([p[0] for p in self.parts], np.int64), sizes) + \
+                np.round((np.arange(self.n) - first) * (m0.sample_period * 1e9)).astype(np.int64)
             res = integ.push(t_ns, np.concatenate([p[2] for p in self.parts]),
                              np.concatenate([p[3] for p in self.parts]), m0.speed, period=m0.sample_period,
                              sequence=m0.sequence)
@@ -226,8 +258,6 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
             raise BagError(bag.path, f'topic {name} has no messages')
         ns = name[:-len(ROAD_TOPIC)] if name.endswith(ROAD_TOPIC) else '/'
         ts = suite_typestore()
-        enc = OutputEncoder(ts, frame_id, contact_frame_id)
-        enc.sensor_frames.update(sensor_frames or {})
         tol = float(values['model.speed_tolerance'])
         integ = None
         refused = 0
@@ -237,38 +267,23 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
         t_first = t_last = None
         qos = [default_qos(1000)]
         batch = _Batch()
+        road_cdr = HeaderLayout(field_types(ts, ROAD_TYPE))
         with BagWriter(out_path, storage=storage, distro=distro, typestore=ts) as w:
-            c_force = w.add_connection(ns + FORCE_TOPIC, WRENCH_TYPE, qos)
-            c_accel = w.add_connection(ns + ACCEL_TOPIC, ACCEL_TYPE, qos)
-            c_state = w.add_connection(ns + STATE_TOPIC, STATE_TYPE, qos)
-            c_road = w.add_connection(name, ROAD_TYPE, qos) if copy_road else None
             sensors = simulated_sensors(values)
             outputs = DEFAULT_OUTPUTS + tuple(SENSOR_OUTPUTS[s] for s in sensors
                                               if SENSOR_OUTPUTS[s] not in DEFAULT_OUTPUTS)
             stream = SensorStream(sensors, 1.0 / values['model.integration_rate'], values['sensors.rate'],
                                   noise_from_values(values), values['sensors.seed']) if sensors else None
-            c_sensors = [w.add_connection(ns + {'body': IMU_TOPIC, 'hub': HUB_IMU_TOPIC, 'travel': TRAVEL_TOPIC}[s],
-                                          JOINT_STATE_TYPE if s == 'travel' else IMU_TYPE, qos) for s in sensors]
-            variance = stream.variance() if stream else ()
+            out = OutputWriter(w, ns, qos, frame_id, contact_frame_id, stream, sensor_frames)
+            c_road = w.add_connection(name, ROAD_TYPE, qos) if copy_road else None
 
             def flush():
                 res = batch.push(integ)
-                if res is None:
-                    return
-                for b in res.blocks:
-                    w.write(c_state, *enc.state(b))
-                    if stream is not None:
-                        for t_ns, vals in stream.push(b.t0_ns, b.y, b.names):
-                            for s, c, v, var in zip(stream.names, c_sensors, vals, variance):
-                                w.write(c, t_ns, enc.travel(t_ns, v) if s == 'travel' else
-                                        enc.imu(t_ns, v, enc.sensor_frames[s], var))
-                for s in res.samples:
-                    t_ns, wb, ab = enc.sample(s)
-                    w.write(c_force, t_ns, wb)
-                    w.write(c_accel, t_ns, ab)
+                if res is not None:
+                    out.write(res)
 
             for _topic, typ, t_ns, raw in bag.messages([name]):
-                msg = bag.decode(raw, typ, name)
+                msg = _road_message(road_cdr, raw) or bag.decode(raw, typ, name)
                 t0 = stamp_ns(msg.header.stamp)
                 z = np.asarray(msg.elevation, float)
                 zd = np.asarray(msg.elevation_rate, float)
@@ -308,8 +323,8 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
                     t_first = t0 if t_first is None else t_first
                     t_last = t0 + int(round((z.size - 1) * msg.sample_period * 1e9))
             flush()
-            outputs = w.counts[c_force.id]
-            blocks = w.counts[c_state.id]
+            outputs = w.counts[out.c_force.id]
+            blocks = w.counts[out.c_state.id]
     counters = integ.counters.as_dict()
     return SimulationSummary(str(road_bag), str(out_path), name, n, outputs, blocks, counters['swaps'], refused,
                              counters, ((t_last or 0) - (t_first or 0)) * 1e-9, time.perf_counter() - t_wall, speeds)
