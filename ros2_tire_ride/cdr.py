@@ -156,6 +156,10 @@ class HeaderLayout:
             else:
                 raise ValueError(f'{name}: type {typ} is not handled in place')
         self.names = [f[0] for f in self.fields]
+        #: the sequence fields, in the message's order (the rows of :meth:`encode_arrays`)
+        self.sequences = tuple(f[0] for f in self.fields if f[1] == 'a')
+        self._strings = any(f[1] == 's' for f in self.fields)
+        self._fast = {}                                   # (frame id, n) -> (template, primitives, indices)
         self._plans = {}                                  # (frame-id bytes, lengths) -> _Plan
         self._last = {}                                   # frame-id bytes -> the _Plan last decoded
 
@@ -172,6 +176,35 @@ class HeaderLayout:
         """The serialized message (``values``: every field by name; a sequence as anything
         ``np.asarray(..., float)`` takes, a string as str)."""
         return bytes(self._encode(stamp_ns, frame_id, values)[1])
+
+    def encode_arrays(self, stamp_ns: int, frame_id: str, scalars: dict, arrays) -> bytes:
+        """The message whose sequences all have one length n, given as the rows of ``arrays`` (a
+        (len(sequences), n) array in :attr:`sequences` order), the other fields in ``scalars``: the bytes
+        :meth:`encode` gives, with one copy for all the sequences (the hybrid node's RideState blocks)."""
+        arrays = np.asarray(arrays, float)
+        if self._strings:
+            return self.encode(stamp_ns, frame_id, {**scalars, **dict(zip(self.sequences, arrays))})
+        key = (frame_id, arrays.shape[1])
+        fast = self._fast.get(key)
+        if fast is None:
+            if len(self._fast) >= 64:
+                self._fast.clear()
+            n = arrays.shape[1]
+            plan, buf = self._encode(0, frame_id, {name: (np.zeros(n) if name in self.sequences else 0)
+                                                   for name in self.names})
+            index = np.concatenate([(off - 4) // 8 + np.arange(m) for _name, off, m in plan.arrays]
+                                   or [np.zeros(0, int)])
+            fast = self._fast[key] = (bytes(buf), [(name, struct.Struct('<' + code), off)
+                                                   for name, off, code in plan.primitives], index)
+        template, primitives, index = fast
+        buf = bytearray(template)
+        struct.pack_into('<iI', buf, 4, *divmod(int(stamp_ns), _NS))
+        for name, packer, off in primitives:
+            packer.pack_into(buf, off, scalars[name])
+        if index.size:
+            # every element of a sequence is 8-aligned from the payload's start (after the 4-byte encapsulation)
+            np.frombuffer(buf, '<f8', offset=4, count=(len(buf) - 4) // 8)[index] = arrays.ravel()
+        return bytes(buf)
 
     def encode_many(self, stamps_ns, frame_id: str, values: dict) -> np.ndarray:
         """K messages of one shape at once, as the rows of a (K, bytes) uint8 array: row k is

@@ -2,9 +2,12 @@
 
 Kept free of rclpy so that the offline bag tools share them with the nodes:
 the hybrid-model node and ``tire-ride bag simulate`` fill ``ride/state`` from
-:func:`ride_state_fields`, the spectral node and ``tire-ride bag analyze``
+:func:`ride_state_scalars` and :func:`ride_state_arrays` (:func:`ride_state_rows`
+a batch at a time), the spectral node and ``tire-ride bag analyze``
 read it back with :data:`SIGNAL_FIELDS`.
 """
+import functools
+
 ROAD_TOPIC = 'road/profile'
 FORCE_TOPIC = 'ride/contact_force'
 ACCEL_TOPIC = 'ride/body_acceleration'
@@ -34,33 +37,45 @@ ESTIMATE_FIELDS = {'t_z': 'T_z', 't_z_lp': 'T_z_lp', 't_x': 'T_x', 'z_s': 'Z_s',
 SIGNAL_FIELDS = {'T_z': 't_z', 'T_x': 't_x', 'Z_u': 'tire_deflection', 'X_u': 'x_u', 'Z_s': 'z_s', 'a_s': 'a_s'}
 
 
-def ride_state_fields(block) -> dict:
-    """The RideState fields (all but the header) of a :class:`~ros2_tire_ride.model.integrator.RideBlock`."""
-    index = {name: j for j, name in enumerate(block.names)}
-    out = {'sample_period': float(block.h), 'sequence': int(block.sequence), 'speed': float(block.speed),
-           'omega_bar': float(block.omega_bar), 'road_speed': float(block.road_speed),
-           'bridged': int(block.bridged), 'road_elevation': block.u.astype(float)}
-    for field, name in STATE_FIELDS.items():
-        out[field] = block.y[:, index[name]].copy()
+#: RideState's sequences in the message's order: the road at the knots, then :data:`STATE_FIELDS`
+STATE_SEQUENCES = ('road_elevation',) + tuple(STATE_FIELDS)
+
+
+def ride_state_scalars(block) -> dict:
+    """The RideState fields but the header and the sequences of a
+    :class:`~ros2_tire_ride.model.integrator.RideBlock`."""
+    return {'sample_period': float(block.h), 'sequence': int(block.sequence), 'speed': float(block.speed),
+            'omega_bar': float(block.omega_bar), 'road_speed': float(block.road_speed),
+            'bridged': int(block.bridged)}
+
+
+@functools.lru_cache(maxsize=16)
+def _columns(names: tuple) -> list:
+    """Columns of a block's outputs (``names``) that :data:`STATE_SEQUENCES` after the road take."""
+    index = {name: j for j, name in enumerate(names)}
+    return [index[STATE_FIELDS[f]] for f in STATE_SEQUENCES[1:]]
+
+
+def ride_state_arrays(block):
+    """The RideState sequences of a RideBlock, as the rows of one (len(STATE_SEQUENCES), knots) array."""
+    import numpy as np
+    out = np.empty((len(STATE_SEQUENCES), block.y.shape[0]))
+    out[0] = block.u
+    out[1:] = block.y.T[_columns(tuple(block.names))]
     return out
 
 
 def ride_state_rows(blocks) -> tuple:
     """(stamps ns, fields) of RideBlocks of one length for :meth:`~ros2_tire_ride.cdr.HeaderLayout.encode_many`:
-    :func:`ride_state_fields` of each block, a field as K values or a (K, n) array."""
+    the scalars and arrays of each block, a field as K values or a (K, n) array."""
     import numpy as np
-    first = blocks[0]
-    index = {name: j for j, name in enumerate(first.names)}
+    scalars = [ride_state_scalars(b) for b in blocks]
+    out = {name: np.array([s[name] for s in scalars], np.uint64 if name == 'sequence' else
+                          np.uint32 if name == 'bridged' else float) for name in scalars[0]}
     Y = np.stack([b.y for b in blocks])
-    out = {'sample_period': np.array([b.h for b in blocks], float),
-           'sequence': np.array([b.sequence for b in blocks], np.uint64),
-           'speed': np.array([b.speed for b in blocks], float),
-           'omega_bar': np.array([b.omega_bar for b in blocks], float),
-           'road_speed': np.array([b.road_speed for b in blocks], float),
-           'bridged': np.array([b.bridged for b in blocks], np.uint32),
-           'road_elevation': np.stack([b.u for b in blocks]).astype(float)}
-    for field, name in STATE_FIELDS.items():
-        out[field] = np.ascontiguousarray(Y[:, :, index[name]])
+    out['road_elevation'] = np.stack([b.u for b in blocks]).astype(float)
+    for field, j in zip(STATE_SEQUENCES[1:], _columns(tuple(blocks[0].names))):
+        out[field] = np.ascontiguousarray(Y[:, :, j])
     return np.array([b.t0_ns for b in blocks], np.int64), out
 
 

@@ -200,3 +200,25 @@ def test_field_types_from_the_typestore_are_rclpys():
                 Vector3):
         msgtype = cls.__module__.split('.')[0] + '/msg/' + cls.__name__
         assert field_types(ts, msgtype) == cls.get_fields_and_field_types(), msgtype
+
+
+def test_sequences_at_once_are_the_message():
+    """encode_arrays (the hybrid node's RideState blocks: every sequence in one copy) gives encode's bytes,
+    for every frame-id length and block length; the layout's sequence order is topics.STATE_SEQUENCES, the
+    rows ride_state_arrays fills; a layout with a string takes encode's path."""
+    from ros2_tire_ride.topics import STATE_SEQUENCES
+    layout = HeaderLayout(RideState.get_fields_and_field_types())
+    assert layout.sequences == STATE_SEQUENCES
+    for frame_len in range(0, 18):
+        for seq_len in (0, 1, 10, 21):
+            m, values = random_message(RideState, frame_len, seq_len)
+            t_ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            arrays = np.array([values[name] for name in layout.sequences]).reshape(len(STATE_SEQUENCES), seq_len)
+            scalars = {k: v for k, v in values.items() if k not in layout.sequences}
+            for _ in range(2):                                     # (the second from the cached template)
+                raw = layout.encode_arrays(t_ns, m.header.frame_id, scalars, arrays)
+                assert raw == layout.encode(t_ns, m.header.frame_id, values), (frame_len, seq_len)
+    est = HeaderLayout(RideEstimate.get_fields_and_field_types())
+    m, values = random_message(RideEstimate, 4, 0)
+    assert est.sequences == () and est.encode_arrays(7, 'abcd', values, np.zeros((0, 0))) == \
+        est.encode(7, 'abcd', values)

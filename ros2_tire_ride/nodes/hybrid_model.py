@@ -66,7 +66,7 @@ from ..model.modal import DEFAULT_OUTPUTS
 from ..model.parameters import ParameterError, hybrid_from_flat
 from ..model.road_events import PLAUSIBLE_ELEVATION_M, PLAUSIBLE_SLOPE, plausibility_warnings
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
-from ..topics import ride_state_fields
+from ..topics import ride_state_arrays, ride_state_scalars
 from .common import (
     ACCEL_TOPIC,
     FORCE_TOPIC,
@@ -332,7 +332,8 @@ class HybridModelNode(Node):
                         self.get_logger().warning(w + ' (said once)')
 
     def _publish_block(self, block):
-        self.pub_state.publish(self._state_cdr.encode(block.t0_ns, self.frame_id, ride_state_fields(block)))
+        self.pub_state.publish(self._state_cdr.encode_arrays(block.t0_ns, self.frame_id, ride_state_scalars(block),
+                                                             ride_state_arrays(block)))
         if self.sensors is not None:
             for t_ns, values in self.sensors.push(block.t0_ns, block.y, block.names):
                 self._publish_reading(t_ns, values)
