@@ -577,43 +577,60 @@ class SensorStream:
             else:
                 self._taps.append(None)
                 self._noise.append(None)
+        self._hist = max((t.size for t in self._taps if t is not None), default=1)   # knots the filters read
         self._reset_run()
 
     def _reset_run(self):
-        self._buf = None           # knots kept for the filters (rows), the first at self._buf_t0
+        self._buf = None           # knots kept for the filters (rows 0 .. _len-1), the first at self._buf_t0
+        self._len = 0
         self._next_ns = None       # stamp of the next knot expected
         self._xn = [None] * len(self.channels)     # filtered-noise states
         self._bias = np.array([c.noise.bias_sigma * self.rng.standard_normal() if c.noise.bias_sigma else 0.0
                                for c in self.channels])
         self._first_reading = True
 
-    def _history(self) -> int:
-        return max((t.size for t in self._taps if t is not None), default=1)
+    def _columns(self, names) -> list:
+        names = tuple(names)
+        if names != self._names_seen:
+            self._names_seen, self._cols = names, [names.index(c.output) for c in self.channels]
+        return self._cols
+
+    _names_seen = None
+
+    def _append(self, cols: np.ndarray) -> None:
+        """Knots onto the filters' buffer (rows; kept at least the filters' memory back: when it is full, the
+        newest rows move to its front)."""
+        n = cols.shape[0]
+        if self._len + n > self._buf.shape[0]:
+            keep = min(self._len, self._hist + self.delay + 1)
+            cut = self._len - keep
+            buf = self._buf if keep + n <= self._buf.shape[0] else np.empty((keep + n + 4096, cols.shape[1]))
+            buf[:keep] = self._buf[cut:self._len]                   # (numpy copies an overlap safely)
+            self._buf, self._len = buf, keep
+            self._buf_t0 += cut * self.h_ns
+        self._buf[self._len:self._len + n] = cols
+        self._len += n
 
     def push(self, t0_ns: int, y: np.ndarray, names: Sequence[str]) -> list:
-        y = np.asarray(y, float)
-        cols = np.column_stack([y[:, list(names).index(c.output)] for c in self.channels])
+        cols = np.asarray(y, float)[:, self._columns(names)]
         if self._next_ns is not None and t0_ns != self._next_ns:
             self._reset_run()
         if self._buf is None:
-            pad = self._history()
-            self._buf = np.repeat(cols[:1], pad, axis=0)            # at rest on the first knot
+            pad = self._hist
+            self._buf = np.empty((pad + 4096 + cols.shape[0], cols.shape[1]))
+            self._buf[:pad] = cols[:1]                              # at rest on the first knot
+            self._len = pad
             self._buf_t0 = t0_ns - pad * self.h_ns
             self._started = t0_ns
-        self._buf = np.concatenate([self._buf, cols])
+        self._append(cols)
         self._next_ns = t0_ns + cols.shape[0] * self.h_ns
         out = []
         last_ready = self._next_ns - (1 + self.delay) * self.h_ns     # the newest knot with its delay in hand
-        first = max(self._started, self._buf_t0 + (self._history() - self.delay) * self.h_ns)
+        first = max(self._started, self._buf_t0 + (self._hist - self.delay) * self.h_ns)
         t = -(-first // self.period_ns) * self.period_ns
         while t <= last_ready:
             out.append((int(t), self._read(t)))
             t += self.period_ns
-        keep = self._history() + self.delay + 1
-        if self._buf.shape[0] > keep + 4096:
-            cut = self._buf.shape[0] - keep
-            self._buf = self._buf[cut:]
-            self._buf_t0 += cut * self.h_ns
         if out:
             self._started = out[-1][0] + 1
         return out
