@@ -86,11 +86,22 @@ def block_last_ns(t0_ns: int, n: int, sample_period: float) -> int:
 
 
 def signals_of(msg):
-    """(n x 6 samples in SIGNALS order) of a RideState message (rclpy or rosbags)."""
+    """(n x 6 samples in SIGNALS order) of a RideState message (rclpy or rosbags); ValueError naming the
+    fields if they are not of one length (a malformed block: the analyzer refuses it whole)."""
     import numpy as np
 
     from .model.statistics import SIGNALS
-    return np.column_stack([np.asarray(getattr(msg, SIGNAL_FIELDS[s]), float) for s in SIGNALS])
+    cols = [np.asarray(getattr(msg, SIGNAL_FIELDS[s]), float) for s in SIGNALS]
+    if any(c.shape != cols[0].shape for c in cols):
+        raise ValueError('ride/state: ' + ', '.join(f'{SIGNAL_FIELDS[s]} has {c.size}' for s, c in zip(SIGNALS, cols))
+                         + ' samples; one length wanted')
+    return np.column_stack(cols)
+
+
+def block_size(msg) -> int:
+    """Samples of a RideState block: its longest signal (what a malformed block is counted as)."""
+    from .model.statistics import SIGNALS
+    return max(len(getattr(msg, SIGNAL_FIELDS[s])) for s in SIGNALS)
 
 
 #: Lockstep: the readings of an instant come up to this long after the road that made it (the hybrid node's

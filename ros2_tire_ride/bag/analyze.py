@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model.analyzer import RideAnalyzer
+from ..model.analyzer import RideAnalyzer, state_fault
 from ..model.statistics import SIGNAL_UNITS, SIGNALS, ride_prediction, welch_psd
-from ..topics import signals_of
+from ..topics import block_size, signals_of
 from .errors import BagError
 from .reader import BagReader, stamp_ns
 from .typestore import STATE_TOPIC, STATE_TYPE, STATS_TOPIC, STATS_TYPE
@@ -106,19 +106,24 @@ def analyze_bag(path, values: dict, *, topic: str | None = None, window: float |
     reports = []
     for m in msgs:
         t0 = stamp_ns(m.header.stamp)
-        y = signals_of(m)
+        try:
+            y = signals_of(m)
+        except ValueError:                          # signals of several lengths: refused whole, as the node
+            an.refuse_block(t0, block_size(m), m.sequence)
+            continue
         if end_ns is not None:
             if t0 > end_ns:
                 break
-            n_in = int(np.floor((end_ns - t0) / (m.sample_period * 1e9) + 1e-6)) + 1
-            y = y[:n_in]
+            if state_fault(m.sample_period, y.shape) is None:
+                n_in = int(np.floor((end_ns - t0) / (m.sample_period * 1e9) + 1e-6)) + 1
+                y = y[:n_in]
         r, _ = an.push(t0, m.sample_period, y, m.speed, m.sequence, m.bridged)
         reports += r
     if an.last_stamp_ns is None:
         if end_ns is not None and end_ns < stamp_ns(msgs[0].header.stamp):
             raise BagError(path, f'no {name} sample is stamped at or before --end {end:g} s (first stamp '
                            f'{stamp_ns(msgs[0].header.stamp) * 1e-9:.6f} s)')
-        raise BagError(path, f'every message on {name} was dropped (non-finite or out of order)')
+        raise BagError(path, f'every message on {name} was dropped (non-finite, malformed or out of order)')
     t_end = an.last_stamp_ns if end_ns is None else end_ns
     snap = an.report_at(t_end)
     stamps, data = an.window_samples()

@@ -100,9 +100,9 @@ def cmd_analyze(args):
     lines = [f'{a.bag}: {a.topic}, {a.messages} messages, {a.averaging} window {a.window:g} s at {a.fs:g} Hz, '
              f'{a.sample_count} samples in the window ({a.t_first:.3f}, {a.t_last:.3f}] s, speed {a.speed:g} m/s']
     c = a.counters
-    if any(c[k] for k in ('lost', 'dropped_nonfinite', 'dropped_backwards', 'resets')):
-        lines.append(f"lost {c['lost']}, dropped {c['dropped_nonfinite']} non-finite and {c['dropped_backwards']} "
-                     f"backwards; {c['resets']} restarts")
+    if any(c[k] for k in ('lost', 'dropped_nonfinite', 'dropped_backwards', 'dropped_malformed', 'resets')):
+        lines.append(f"lost {c['lost']}, dropped {c['dropped_nonfinite']} non-finite, {c['dropped_backwards']} "
+                     f"backwards and {c['dropped_malformed']} in malformed blocks; {c['resets']} restarts")
     if a.samples_lost or a.samples_bridged:
         lines.append(f'in the window: {a.samples_lost} samples lost, {a.samples_bridged} bridged over road gaps')
     hdr = f"{'signal':<7} {'unit':<6} {'mean square':>13} {'RMS':>12}"

@@ -22,7 +22,10 @@ fired, and fed the same blocks the node and the offline tool give the same
 numbers bit for bit.  Input rules: non-finite samples are dropped and
 counted; a stamp that goes back by more than ``model.max_gap`` (a looping bag)
 starts afresh, smaller steps back are dropped and counted; a block whose
-``sequence`` skips samples counts them as lost.
+``sequence`` skips samples counts them as lost; a malformed block
+(:func:`state_fault`: a sample period outside the integration rates the schema
+allows, signals not n x 6) is refused whole and counted, its sequence still
+counting (:meth:`RideAnalyzer.refuse_block`).
 """
 from __future__ import annotations
 
@@ -33,11 +36,26 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import comfort
+from .parameters import SPECS
 from .statistics import COMFORT_WEIGHTING, SIGNAL_UNITS, SIGNALS, welch_psd
 
-__all__ = ['RideAnalyzer', 'RideReport', 'RideSpectra', 'AnalyzerCounters']
+__all__ = ['RideAnalyzer', 'RideReport', 'RideSpectra', 'AnalyzerCounters', 'state_fault']
 
 _NS = 1_000_000_000
+_RATE = SPECS['model.integration_rate']
+
+
+def state_fault(period, shape) -> str | None:
+    """Why a ride block (sample period ``period`` s, signals of ``shape``) is malformed, or None: the period
+    must be that of an integration rate the schema allows (``model.integration_rate``), the signals n x 6
+    (SIGNALS order)."""
+    lo, hi = 1.0 / _RATE.maximum, 1.0 / _RATE.minimum
+    if not (isinstance(period, (int, float)) and lo <= period <= hi):        # (a NaN fails the comparison)
+        return (f'sample_period {period!r} s is outside the allowed range [{lo:g}, {hi:g}] s '
+                f'(model.integration_rate {_RATE.minimum:g} .. {_RATE.maximum:g} Hz)')
+    if len(shape) != 2 or shape[1] != len(SIGNALS):
+        return f'signals of shape {tuple(shape)}, n x {len(SIGNALS)} wanted'
+    return None
 
 
 @dataclass
@@ -46,9 +64,10 @@ class AnalyzerCounters:
     lost: int = 0
     dropped_nonfinite: int = 0
     dropped_backwards: int = 0
+    dropped_malformed: int = 0
     resets: int = 0
 
-    LOSS = ('lost', 'dropped_nonfinite', 'dropped_backwards', 'resets')
+    LOSS = ('lost', 'dropped_nonfinite', 'dropped_backwards', 'dropped_malformed', 'resets')
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -155,14 +174,28 @@ class RideAnalyzer:
         return self.pred_speed
 
     # ---- input
+    def refuse_block(self, t0_ns: int, n: int, sequence: int | None = None) -> None:
+        """Count a ride block stamped ``t0_ns`` of ``n`` samples refused whole (malformed: :func:`state_fault`,
+        or signals of several lengths): its sequence still counts, so what follows is not counted lost."""
+        c = self.counters
+        if sequence is not None:
+            if self._seq_next is not None and sequence > self._seq_next and n:
+                self._losses.append((int(t0_ns), int(sequence - self._seq_next)))
+                c.lost += int(sequence - self._seq_next)
+            self._seq_next = int(sequence) + int(n)
+        c.dropped_malformed += int(n)
+
     def push(self, t0_ns: int, h: float, y: np.ndarray, speed: float, sequence: int | None = None,
              bridged: int = 0):
         """One ride block: samples at ``t0_ns + i h`` (s), ``y`` n x 6 in SIGNALS order.
 
         Returns (reports, spectra) made by this block, in time order.
         """
-        c = self.counters
         y = np.asarray(y, float)
+        if state_fault(h, y.shape) is not None:
+            self.refuse_block(t0_ns, y.shape[0] if y.ndim else 0, sequence)
+            return [], []
+        c = self.counters
         n = y.shape[0]
         stamps = int(t0_ns) + np.round(np.arange(n) * (float(h) * 1e9)).astype(np.int64)
         if sequence is not None:

@@ -58,7 +58,7 @@ from ..model.integrator import MAX_SAMPLE_PERIOD_S, block_fault
 from ..model.parameters import ParameterError, check_road_band, hybrid_from_flat
 from ..model.roughness import RoughnessAccumulator
 from ..model.statistics import SIGNAL_UNITS, SIGNALS, ride_prediction
-from ..topics import signals_of
+from ..topics import block_size, signals_of
 from .common import (
     COMFORT_TOPIC,
     REPORT_QOS,
@@ -247,9 +247,14 @@ class SpectralAnalysisNode(Node):
             self._push(msg)
 
     def _push(self, msg):
-        reports, spectra = self.analyzer.push(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                                              msg.sample_period, signals_of(msg), msg.speed, msg.sequence,
-                                              msg.bridged)
+        t0 = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        try:
+            y = signals_of(msg)
+        except ValueError:                          # signals of several lengths: refused whole, counted
+            self.analyzer.refuse_block(t0, block_size(msg), msg.sequence)
+            self._progress()
+            return
+        reports, spectra = self.analyzer.push(t0, msg.sample_period, y, msg.speed, msg.sequence, msg.bridged)
         for r in reports:
             self._publish_report(r)
         for sp in spectra:

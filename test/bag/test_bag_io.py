@@ -576,9 +576,10 @@ def _block(k0, Y):
                              **arrays)
 
 
-def _sine_bag(path, n=13_000, bad=()):
+def _sine_bag(path, n=13_000, bad=(), malformed=()):
     """ride/state blocks of sines at 2 kHz; ``bad``: samples with a NaN in a_s; the block at 2.5 s is
-    sent twice (its samples dropped as backwards the second time)."""
+    sent twice (its samples dropped as backwards the second time); ``malformed``: blocks (their first
+    sample) sent with sample_period 0 or, every other one, a t_x of 9 samples."""
     t = np.arange(n) / FS
     Y = AMPL * np.sin(2 * np.pi * FREQ * t[:, None] + 0.3)
     Yb = Y.copy()
@@ -588,6 +589,11 @@ def _sine_bag(path, n=13_000, bad=()):
         c = w.add_connection('/ride/state', STATE_TYPE)
         for k0 in range(0, n, BLOCK):
             ns, m = _block(k0, Yb)
+            if k0 in malformed:
+                if malformed.index(k0) % 2:
+                    m.t_x = m.t_x[:9]
+                else:
+                    m.sample_period = 0.0
             w.write(c, ns, bytes(TS.serialize_cdr(m, STATE_TYPE)))
             if k0 == 1000:
                 w.write(c, ns, bytes(TS.serialize_cdr(m, STATE_TYPE)))
@@ -602,7 +608,7 @@ def test_analyze_equals_direct_numpy_and_scipy(tmp_path):
     a = analyze_bag(bag, values, predict=False)
     assert a.sample_count == 4000 and a.messages == 1301 and a.fs == FS
     assert a.counters == {'received': 12999, 'lost': 0, 'dropped_nonfinite': 1, 'dropped_backwards': 10,
-                          'resets': 0}
+                          'dropped_malformed': 0, 'resets': 0}
     last = Y[-4000:]              # the NaN (k = 7000) is far before the window
     for j, name in enumerate(('T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s')):
         # whole periods in the 2 s window: A^2/2, and the direct mean of the squares
@@ -621,6 +627,23 @@ def test_analyze_equals_direct_numpy_and_scipy(tmp_path):
     assert b.mean_squares['T_z'] == pytest.approx(np.mean(Y[2001:6001, 0] ** 2), rel=1e-12)
     # the reports the node would have made on the way: one per second of stream, 2 .. 8 s
     assert [round(r.t_ns * 1e-9, 6) for r in a.reports] == [float(k) for k in range(2, 9)]
+
+
+def test_analyze_refuses_malformed_blocks_whole_as_the_node(tmp_path):
+    """A block with sample_period 0 and one with a short t_x (the spectral node's test's blocks): refused
+    whole and counted as the node does (the same RideAnalyzer), the window without their 20 samples."""
+    from ros2_tire_ride.bag.analyze import analyze_bag
+    bag = tmp_path / 'sines'
+    Y = _sine_bag(bag, malformed=(11000, 11010))
+    values = dict(VALUES, **{'spectral.window': 2.0, 'spectral.segment_length': 1000})
+    a = analyze_bag(bag, values, predict=False)
+    assert a.counters['dropped_malformed'] == 20 and a.counters['lost'] == 0 and a.sample_count == 4000 - 20
+    kept = np.r_[9000:11000, 11020:13000]
+    assert a.mean_squares['T_z'] == pytest.approx(np.mean(Y[kept, 0] ** 2), rel=1e-12)
+    r = run_main('analyze', str(bag), '--window', '2')
+    assert r.returncode == 0 and '20 in malformed blocks' in r.stdout, r.stdout + r.stderr
+    b = analyze_bag(bag, values, predict=False, end=7.505)             # --end inside the refused blocks (7.5 s)
+    assert b.sample_count == 4000 - 11 and b.counters['dropped_malformed'] == 20
 
 
 def test_analyze_exponential_and_prediction_equal_the_node_functions(tmp_path):

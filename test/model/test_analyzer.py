@@ -150,6 +150,30 @@ def test_nonfinite_backwards_and_jumps_back(values):
     assert reports[0].t_ns == T0 - 2_000_000_000 and reports[0].sample_count == 1
 
 
+@pytest.mark.parametrize('period, shape', [(0.0, (10, 6)), (-H, (10, 6)), (math.nan, (10, 6)), (math.inf, (10, 6)),
+                                           (1.0, (10, 6)), (1e-6, (10, 6)), (H, (10, 5)), (H, (10,))])
+def test_malformed_blocks_are_refused_whole_and_counted(values, period, shape):
+    """A sample period no integration rate has (outside 1/100 kHz .. 1/10 Hz, the schema's
+    model.integration_rate) or signals not n x 6: refused whole, counted in dropped_malformed, its sequence
+    counting (the next block is not lost), the reports after it those of the stream without it."""
+    from ros2_tire_ride.model.analyzer import state_fault
+    y = sines(6000)
+    ref = RideAnalyzer(values)
+    want = ref.push(T0, H, y[:3000], 19.2, 0)[0] + ref.push(T0 + 1_505_000_000, H, y[3010:], 19.2, 3010)[0]
+    an = RideAnalyzer(values)
+    got = an.push(T0, H, y[:3000], 19.2, 0)[0]
+    bad = np.zeros(shape)
+    assert state_fault(period, bad.shape) is not None
+    assert an.push(T0 + 1_500_000_000, period, bad, 19.2, 3000) == ([], [])
+    got += an.push(T0 + 1_505_000_000, H, y[3010:], 19.2, 3010)[0]
+    assert an.counters.dropped_malformed == 10 and an.counters.lost == 0
+    assert [r.t_ns for r in got] == [r.t_ns for r in want]
+    assert all(np.array_equal(a.mean_squares, b.mean_squares) for a, b in zip(got, want))
+    assert state_fault(H, (10, 6)) is None and state_fault(1e-5, (1, 6)) is None and state_fault(0.1, (0, 6)) is None
+    an.refuse_block(T0 + 4_000_000_000, 10, 8000)           # signals of several lengths (the caller's check)
+    assert an.counters.dropped_malformed == 20 and an.counters.lost == 8000 - 6000       # samples 6000 .. 7999
+
+
 def test_exponential_mean_squares_are_the_recursion(values):
     values['spectral.averaging'] = 'exponential'
     values['spectral.window'] = 0.5

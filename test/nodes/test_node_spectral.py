@@ -152,6 +152,31 @@ def test_bad_and_lost_blocks_are_dropped_counted_and_reported(node):
     assert proc.alive()
 
 
+def test_malformed_blocks_are_refused_whole_and_the_node_goes_on(node):
+    """A block with sample_period 0 and one whose t_x has 9 samples of 10 (both crashed the node before):
+    each refused whole and counted (dropped_malformed 20, /diagnostics WARN), their sequence counting
+    (nothing lost), the reports after them those of the stream without their 20 samples."""
+    proc, probe, pub, got = node
+    y = sines(6000)
+    zero = block(2000, y)
+    zero.sample_period = 0.0
+    short = block(2010, y)
+    short.t_x = short.t_x[:9]
+    send(probe, pub, got, y, skip=(2000, 2010), extra={2000: zero, 2010: short})
+    assert probe.spin_until(lambda: counters(got).get('dropped_malformed') == '20', 30.0), counters(got)
+    assert counters(got).get('lost') == '0' and any(st.level == st.WARN for a in got['diag'] for st in a.status)
+    refused = T0 + np.arange(2000, 2020) * 500_000                   # the stamps of the refused samples
+    holes = 0
+    for s in got['stats']:
+        t, t_ns = (stamp(s) - T0) * 1e-9, stamp(s)
+        gone = int(np.count_nonzero((refused > t_ns - WINDOW * 1e9) & (refused <= t_ns)))   # in (t - window, t]
+        holes += gone > 0
+        assert s.samples_lost == 0
+        assert s.sample_count == min(4000, round(t * FS) + 1) - gone, t
+    assert holes >= 9                                               # 1.0 .. 3.0 s at 5 Hz
+    assert proc.alive()
+
+
 def test_refused_parameters(node):
     proc, probe, *_ = node
     client = parameter_client(probe, 'spectral_analysis_node')
