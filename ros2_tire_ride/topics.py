@@ -72,10 +72,9 @@ def ride_state_rows(blocks) -> tuple:
     scalars = [ride_state_scalars(b) for b in blocks]
     out = {name: np.array([s[name] for s in scalars], np.uint64 if name == 'sequence' else
                           np.uint32 if name == 'bridged' else float) for name in scalars[0]}
-    Y = np.stack([b.y for b in blocks])
-    out['road_elevation'] = np.stack([b.u for b in blocks]).astype(float)
-    for field, j in zip(STATE_SEQUENCES[1:], _columns(tuple(blocks[0].names))):
-        out[field] = np.ascontiguousarray(Y[:, :, j])
+    arrays = np.stack([ride_state_arrays(b) for b in blocks])             # K x sequences x knots
+    for i, field in enumerate(STATE_SEQUENCES):
+        out[field] = np.ascontiguousarray(arrays[:, i])
     return np.array([b.t0_ns for b in blocks], np.int64), out
 
 

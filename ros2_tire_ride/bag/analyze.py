@@ -69,6 +69,7 @@ class Analysis:
     prediction: dict | None = None
     band_hz: tuple | None = None
     node_report: dict | None = None
+    prediction_errors: dict = field(default_factory=dict)     # {speed m/s: why its prediction failed}
 
     def as_dict(self) -> dict:
         d = {'bag': self.bag, 'topic': self.topic, 'sample_rate_hz': self.fs, 'window_s': self.window,
@@ -84,6 +85,8 @@ class Analysis:
             d['band_hz'] = list(self.band_hz)
         if self.node_report is not None:
             d['node_report'] = self.node_report
+        if self.prediction_errors:
+            d['prediction_errors'] = {str(k): v for k, v in self.prediction_errors.items()}
         return d
 
 
@@ -100,7 +103,16 @@ def analyze_bag(path, values: dict, *, topic: str | None = None, window: float |
         recorded = node_reports(bag)
     if not msgs:
         raise BagError(path, f'topic {name} has no messages')
-    predictor = functools.lru_cache(maxsize=8)(lambda v: ride_prediction(values, v)) if predict else None
+    failed = {}
+
+    @functools.lru_cache(maxsize=8)
+    def predictor(speed):
+        try:
+            return ride_prediction(values, speed)
+        except ValueError as exc:                   # as the node: said, and the reports carry NaN predictions
+            failed[speed] = str(exc)
+            return None
+    predictor = predictor if predict else None
     an = RideAnalyzer(values, predict=predictor, window=window)
     end_ns = None if end is None else int(round(end * 1e9))
     reports = []
@@ -137,7 +149,7 @@ def analyze_bag(path, values: dict, *, topic: str | None = None, window: float |
         t_last=float(stamps[-1] * 1e-9) if stamps.size else math.nan, speed=float(snap.speed),
         mean_squares=dict(zip(SIGNALS, snap.mean_squares.tolist())), rms=dict(zip(SIGNALS, snap.rms.tolist())),
         spectra=spectra, counters=an.counters.as_dict(), messages=len(msgs), comfort=dict(snap.comfort),
-        reports=reports, window_stamps=stamps, window_data=data)
+        reports=reports, window_stamps=stamps, window_data=data, prediction_errors=failed)
     if predict:
         res.prediction = {k: float(v) for k, v in zip(SIGNALS, snap.predicted_mean_squares)}
         res.prediction['a_w'] = float(snap.comfort['a_w_predicted'])

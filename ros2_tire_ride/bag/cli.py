@@ -127,6 +127,8 @@ def cmd_analyze(args):
         lines.append(row)
     if a.prediction:
         lines.append(f'prediction over {a.band_hz[0]:.4g}-{a.band_hz[1]:.4g} Hz at {a.speed:g} m/s')
+    for speed, why in a.prediction_errors.items():
+        lines.append(f'prediction for {speed:g} m/s failed: {why}')
     lines.append(f"comfort (ISO 2631-1 Wk): a_w {a.comfort['a_w']:.4g} m/s^2"
                  + (f" (predicted {a.comfort['a_w_predicted']:.4g})" if a.prediction else '')
                  + f"; {', '.join(a.comfort['comfort_reactions']) or '-'}")

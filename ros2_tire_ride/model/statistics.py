@@ -24,7 +24,7 @@ import scipy.signal
 
 __all__ = ['SlidingMeanSquare', 'ExponentialMeanSquare', 'welch_psd', 'predicted_mean_squares',
            'relative_std_of_mean_square', 'SIGNALS', 'SIGNAL_UNITS', 'prediction_band_hz', 'ride_prediction',
-           'COMFORT_WEIGHTING', 'weighted_frf', 'predicted_a_w', 'weighted_prediction_psd']
+           'COMFORT_WEIGHTING', 'weighted_frf', 'predicted_a_w', 'weighted_prediction_psd', 'MIN_PREDICTION_SPEED']
 
 #: Signals analysed (thesis ch. 6 names) and their units.
 SIGNALS = ('T_z', 'T_x', 'Z_u', 'X_u', 'Z_s', 'a_s')
@@ -148,6 +148,11 @@ def relative_std_of_mean_square(psd: np.ndarray, df: float, duration: float) -> 
     return 1.0 / math.sqrt(max(be * duration, 1e-300))
 
 
+#: m/s: the slowest speed :func:`ride_prediction` computes (below it the spectral integration takes minutes:
+#: 43 s at 1e-6 m/s); walking pace is 1.4 m/s
+MIN_PREDICTION_SPEED = 0.1
+
+
 def ride_prediction(values: dict, speed: float):
     """(band_hz, {signal: predicted mean square, 'a_w': predicted Wk RMS}) for schema ``values`` at ``speed``.
 
@@ -158,6 +163,10 @@ def ride_prediction(values: dict, speed: float):
     """
     from .hybrid import HybridModel
     from .road import road_psd_from_model
+    if 0 < speed < MIN_PREDICTION_SPEED:
+        raise ValueError(f'speed: {speed!r} m/s is below the {MIN_PREDICTION_SPEED:g} m/s a ride prediction is '
+                         'computed from (0: standing still; the band v n_min .. v n_max shrinks to nothing and the '
+                         'road PSD G_d(n)/v grows without bound as v -> 0)')
     model = HybridModel.from_values(values, speed)
     band = prediction_band_hz(speed, float(values['road.n_min']), float(values['road.n_max']),
                               float(values['model.integration_rate']))

@@ -567,16 +567,16 @@ FIELDS = ('t_z', 't_x', 'tire_deflection', 'x_u', 'z_s', 'a_s')
 T0 = 2_000_000_000
 
 
-def _block(k0, Y):
+def _block(k0, Y, speed=19.2):
     arrays = {f: np.ascontiguousarray(Y[k0:k0 + BLOCK, j]) for j, f in enumerate(FIELDS)}
     zeros = np.zeros(BLOCK)
     ns = T0 + round(k0 * 1e9 / FS)
-    return ns, T[STATE_TYPE](header=_header(ns), sample_period=1 / FS, sequence=k0, speed=19.2, omega_bar=60.0,
-                             road_speed=19.2, bridged=0, road_elevation=zeros, z_s_rate=zeros, hub_height=zeros,
+    return ns, T[STATE_TYPE](header=_header(ns), sample_period=1 / FS, sequence=k0, speed=speed, omega_bar=60.0,
+                             road_speed=speed, bridged=0, road_elevation=zeros, z_s_rate=zeros, hub_height=zeros,
                              **arrays)
 
 
-def _sine_bag(path, n=13_000, bad=(), malformed=()):
+def _sine_bag(path, n=13_000, bad=(), malformed=(), speed=19.2):
     """ride/state blocks of sines at 2 kHz; ``bad``: samples with a NaN in a_s; the block at 2.5 s is
     sent twice (its samples dropped as backwards the second time); ``malformed``: blocks (their first
     sample) sent with sample_period 0 or, every other one, a t_x of 9 samples."""
@@ -588,7 +588,7 @@ def _sine_bag(path, n=13_000, bad=(), malformed=()):
     with BagWriter(path) as w:
         c = w.add_connection('/ride/state', STATE_TYPE)
         for k0 in range(0, n, BLOCK):
-            ns, m = _block(k0, Yb)
+            ns, m = _block(k0, Yb, speed)
             if k0 in malformed:
                 if malformed.index(k0) % 2:
                     m.t_x = m.t_x[:9]
@@ -644,6 +644,22 @@ def test_analyze_refuses_malformed_blocks_whole_as_the_node(tmp_path):
     assert r.returncode == 0 and '20 in malformed blocks' in r.stdout, r.stdout + r.stderr
     b = analyze_bag(bag, values, predict=False, end=7.505)             # --end inside the refused blocks (7.5 s)
     assert b.sample_count == 4000 - 11 and b.counters['dropped_malformed'] == 20
+
+
+@pytest.mark.parametrize('speed', [1e-9, -19.2])
+def test_analyze_goes_on_without_a_prediction_it_cannot_make(tmp_path, speed):
+    """A speed no prediction is made for (1e-9 m/s ran the spectral integration for minutes; a negative one
+    is refused by the parameters): said, the predictions NaN and the measurements made, as the node does."""
+    from ros2_tire_ride.bag.analyze import analyze_bag
+    bag = tmp_path / 'sines'
+    _sine_bag(bag, n=6000, speed=speed)
+    values = dict(VALUES, **{'spectral.window': 2.0})
+    a = analyze_bag(bag, values, predict=True)
+    assert a.sample_count == 4000 and a.mean_squares['T_z'] == pytest.approx(300.0 ** 2 / 2, rel=1e-9)
+    assert all(math.isnan(v) for v in a.prediction.values()) and list(a.prediction_errors) == [speed]
+    assert ('below the 0.1 m/s' if speed > 0 else 'omega_bar') in a.prediction_errors[speed]
+    r = run_main('analyze', str(bag), '--window', '2')
+    assert r.returncode == 0 and f'prediction for {speed:g} m/s failed' in r.stdout, r.stdout + r.stderr
 
 
 def test_analyze_exponential_and_prediction_equal_the_node_functions(tmp_path):

@@ -173,3 +173,21 @@ def test_ride_prediction_a_w_is_predicted_a_w(model):
     m = HybridModel.from_values(values, V)
     assert pred['a_w'] == predicted_a_w(m.modal, road_psd_from_model(values['road.model']), V, band)
     assert 0.05 < pred['a_w'] < 3.0
+
+
+def test_ride_prediction_refuses_a_creeping_speed_by_name():
+    """Below MIN_PREDICTION_SPEED the band v n_min .. v n_max shrinks to nothing and the temporal road PSD
+    G_d(n)/v grows without bound: refused, naming the speed and the bound (it ran for minutes at 1e-6 m/s
+    and stalled the spectral node); standing still (0) is the empty band, exactly zero."""
+    from ros2_tire_ride.model.parameters import load_parameter_file
+    from ros2_tire_ride.model.statistics import MIN_PREDICTION_SPEED, ride_prediction
+
+    from support import CONFIG
+    values = load_parameter_file(CONFIG)
+    for v in (1e-9, 1e-6, 0.5 * MIN_PREDICTION_SPEED):
+        with pytest.raises(ValueError, match=r'speed: .* m/s is below the 0.1 m/s'):
+            ride_prediction(values, v)
+    band, pred = ride_prediction(values, 0.0)
+    assert band[1] <= band[0] and all(x == 0.0 for x in pred.values())
+    band, pred = ride_prediction(values, MIN_PREDICTION_SPEED)
+    assert band[1] > band[0] and pred['T_z'] > 0
