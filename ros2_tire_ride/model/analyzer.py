@@ -25,7 +25,10 @@ starts afresh, smaller steps back are dropped and counted; a block whose
 ``sequence`` skips samples counts them as lost; a malformed block
 (:func:`state_fault`: a sample period outside the integration rates the schema
 allows, signals not n x 6) is refused whole and counted, its sequence still
-counting (:meth:`RideAnalyzer.refuse_block`).
+counting (:meth:`RideAnalyzer.refuse_block`), and so is a block whose
+``sequence`` says more samples are missing than the gap since the last sample's
+stamp leaves room for (a source that rebased its count: the stream goes on
+from it).
 """
 from __future__ import annotations
 
@@ -198,6 +201,13 @@ class RideAnalyzer:
         c = self.counters
         n = y.shape[0]
         stamps = int(t0_ns) + np.round(np.arange(n) * (float(h) * 1e9)).astype(np.int64)
+        if (sequence is not None and self._seq_next is not None and sequence > self._seq_next and n
+                and self._t_last is not None and stamps[0] > self._t_last
+                and sequence - self._seq_next > (stamps[0] - self._t_last) / (h * 1e9) - 0.5):
+            # more samples missing than the stamps leave room for: the sequence is wrong, not the samples
+            self._seq_next = None                   # (so none is counted lost; the count goes on from it)
+            self.refuse_block(t0_ns, n, sequence)
+            return [], []
         if sequence is not None:
             if self._seq_next is not None and sequence > self._seq_next and n:
                 self._losses.append((int(stamps[0]), int(sequence - self._seq_next)))

@@ -174,6 +174,24 @@ def test_malformed_blocks_are_refused_whole_and_counted(values, period, shape):
     assert an.counters.dropped_malformed == 20 and an.counters.lost == 8000 - 6000       # samples 6000 .. 7999
 
 
+def test_a_sequence_jump_the_stamps_leave_no_room_for_is_not_a_loss(values):
+    """A source that rebased its sequence (here to 2^64 - 100, which overflowed the uint64 samples_lost of
+    ride/statistics and crashed the node): more samples said missing than fit between the stamps, so the
+    block is refused whole and counted, nothing is counted lost, and the stream goes on from the new count;
+    a jump the stamps do leave room for (a real hole) is still a loss."""
+    y = sines(6000)
+    an = RideAnalyzer(values)
+    reports = an.push(T0, H, y[:3000], 19.2, 0)[0]
+    base = 2**64 - 100
+    assert an.push(T0 + 1_500_000_000, H, y[3000:3010], 19.2, base) == ([], [])
+    for k in range(3010, 5000, 10):
+        reports += an.push(T0 + round(k * H * 1e9), H, y[k:k + 10], 19.2, base + k - 3000)[0]
+    assert an.counters.dropped_malformed == 10 and an.counters.lost == 0
+    assert all(r.samples_lost == 0 for r in reports) and an.counters.received == 4990
+    an.push(T0 + round(5020 * H * 1e9), H, y[5020:5030], 19.2, base + 2020)     # samples 5000 .. 5019 missing
+    assert an.counters.lost == 20 and an.counters.dropped_malformed == 10
+
+
 def test_exponential_mean_squares_are_the_recursion(values):
     values['spectral.averaging'] = 'exponential'
     values['spectral.window'] = 0.5
