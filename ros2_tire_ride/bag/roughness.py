@@ -5,15 +5,16 @@ in bag order) form the profile; like the node's
 :class:`~ros2_tire_ride.model.roughness.RoughnessAccumulator`, it is resampled
 on ``x0 + j dx`` (25 mm) and evaluated by
 :func:`~ros2_tire_ride.model.roughness.profile_roughness`, so its segments are
-the ``road/roughness`` messages of the run.  A distance that does not increase
-(the publisher restarted or the road was replaced) starts a new drive, as it
-restarts the node's roughness; each drive is reported on its own.
+the ``road/roughness`` messages of the run.  A distance that goes back (the
+publisher restarted or the road was replaced) or jumps forward by more than
+``MAX_STEP_M`` (a hole in the data) starts a new drive, as it restarts the
+node's roughness; each drive is reported on its own.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..model.roughness import DEFAULT_RESAMPLE_DX, profile_roughness
+from ..model.roughness import DEFAULT_RESAMPLE_DX, drive_starts, profile_roughness
 from .errors import BagError
 from .reader import BagReader
 from .typestore import ROAD_TOPIC, ROAD_TYPE
@@ -23,8 +24,9 @@ __all__ = ['road_drives', 'bag_roughness']
 
 def road_drives(bag: BagReader, topic: str | None = None):
     """(topic, [(x, z), ...]): the finite samples of the bag's RoadProfile blocks, split where the
-    distance goes back; as in the node, non-finite samples and samples that do not move on (standing
-    still) are left out."""
+    distance goes back or jumps a hole (:func:`~ros2_tire_ride.model.roughness.drive_starts`); as in the
+    node, non-finite samples, blocks whose sums overflow and samples that do not move on (standing still)
+    are left out."""
     name = bag.find_topic(ROAD_TYPE, topic, suffix=ROAD_TOPIC)
     drives, xs, zs, last = [], [], [], -np.inf
 
@@ -41,10 +43,12 @@ def road_drives(bag: BagReader, topic: str | None = None):
             raise BagError(bag.path, f'{name}: a block with {x.size} distances and {z.size} elevations')
         ok = np.isfinite(x) & np.isfinite(z)
         x, z = x[ok], z[ok]
-        back = np.flatnonzero(x < np.concatenate([[last], x[:-1]]))     # the distance goes back there
-        cuts = sorted({0, x.size, *back.tolist()})
+        if x.size and not (np.isfinite(np.sum(x)) and np.isfinite(np.sum(z))):
+            continue                                 # finite values whose arithmetic overflows: as the node
+        starts = set(drive_starts(x, None if last == -np.inf else last).tolist())   # back, or a hole
+        cuts = sorted({0, x.size, *starts})
         for a, b in zip(cuts[:-1], cuts[1:]):
-            if a in back:
+            if a in starts:
                 close()                              # a new drive
                 last = -np.inf
             xp, zp = x[a:b], z[a:b]

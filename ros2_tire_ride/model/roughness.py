@@ -19,7 +19,8 @@ from scipy import signal
 from .road import ISO8608_CLASS_UPPER_LIMITS_M3, ISO8608_N0, iso8608_class
 
 __all__ = [
-    'GoldenCar', 'GOLDEN_CAR', 'BASE_LENGTH', 'INIT_LENGTH', 'DEFAULT_RESAMPLE_DX', 'MAX_SEGMENTS',
+    'GoldenCar', 'GOLDEN_CAR', 'BASE_LENGTH', 'INIT_LENGTH', 'DEFAULT_RESAMPLE_DX', 'MAX_SEGMENTS', 'MAX_STEP_M',
+    'drive_starts',
     'ISO8608_BAND', 'ISO8608_CLASS_UPPER_LIMITS_M3', 'WELCH_MIN_BIN',
     'golden_car_state_space', 'golden_car_discrete', 'golden_car_frequency_response',
     'sinusoid_iri', 'base_samples', 'IRIResult', 'iri', 'iri_segments', 'resample_profile', 'profile_roughness',
@@ -51,6 +52,18 @@ BASE_LENGTH = 0.25
 INIT_LENGTH = 11.0
 #: Spacing (m) at which :func:`profile_roughness` resamples an irregularly spaced profile.
 DEFAULT_RESAMPLE_DX = 0.025
+#: A forward step between two profile samples longer than this (m, four base lengths) is a hole, not road:
+#: the stream starts a new drive there rather than interpolate a straight line over it (:func:`drive_starts`)
+MAX_STEP_M = 1.0
+
+
+def drive_starts(x, last: float | None = None) -> np.ndarray:
+    """Indices of the samples of distances ``x`` (m; ``last`` the one before them) that start a new drive:
+    the distance goes back (the source restarted, the road was replaced, a bag loops) or jumps forward by
+    more than :data:`MAX_STEP_M` (a hole in the data)."""
+    x = np.asarray(x, float)
+    prev = np.concatenate([[x[0] if last is None else last], x[:-1]]) if x.size else x
+    return np.flatnonzero((x < prev) | (x - prev > MAX_STEP_M))
 #: ISO 8608 band of the PSD classification, cycle/m.
 ISO8608_BAND = (0.011, 2.83)
 #: Lowest Welch bin index (n * segment length) used in the ISO 8608 fit (Hann bias <= 1/m^2 = 1.6 %).
@@ -835,7 +848,8 @@ class RoughnessAccumulator:
         if x.size == 0:
             return []
         if not (math.isfinite(float(np.sum(x))) and math.isfinite(float(np.sum(z)))):
-            raise ValueError('x, z: distances and elevations must be finite')
+            # (finite values whose sum overflows, 1e308 m, are refused too: the profile's arithmetic would)
+            raise ValueError('x, z: distances and elevations must be finite, and their sums')
         if np.any(np.diff(x) < 0) or (self._x_last is not None and x[0] < self._x_last):
             raise ValueError('x: the distance goes back; reset() to start a new profile')
         idx = np.arange(x.size)

@@ -56,7 +56,7 @@ from ..cdr import HeaderLayout
 from ..model.analyzer import AnalyzerCounters, RideAnalyzer
 from ..model.integrator import MAX_SAMPLE_PERIOD_S, block_fault
 from ..model.parameters import ParameterError, check_road_band, hybrid_from_flat
-from ..model.roughness import RoughnessAccumulator
+from ..model.roughness import RoughnessAccumulator, drive_starts
 from ..model.statistics import SIGNAL_UNITS, SIGNALS, ride_prediction
 from ..topics import block_size, signals_of
 from .common import (
@@ -285,12 +285,14 @@ class SpectralAnalysisNode(Node):
         if not good.all():
             c.dropped_nonfinite += int(n - np.count_nonzero(good))
             x, z, idx = x[good], z[good], idx[good]
+        if x.size and not (math.isfinite(float(np.sum(x))) and math.isfinite(float(np.sum(z)))):
+            c.dropped_malformed += int(x.size)        # finite values whose arithmetic overflows (1e308 m)
+            x = x[:0]
         if x.size:
-            last = self.roughness.last_distance_m
-            prev = np.concatenate([[x[0] if last is None else last], x[:-1]])
-            cuts = [0, *np.flatnonzero(x < prev).tolist(), x.size]     # the distance goes back there
-            for j, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
-                if j:                                                  # a restarted source, a looping bag
+            starts = set(drive_starts(x, self.roughness.last_distance_m).tolist())   # back, or a hole
+            cuts = sorted({0, x.size, *starts})
+            for a, b in zip(cuts[:-1], cuts[1:]):
+                if a in starts:                             # a restarted source, a looping bag, a hole
                     self.roughness.reset()
                     c.resets += 1
                 for seg in self.roughness.push(x[a:b], z[a:b]):

@@ -111,13 +111,15 @@ class _Bag:
             yield 0, SimpleNamespace(distance=np.asarray(x, float), elevation=np.asarray(z, float))
 
 
-def test_drives_split_where_the_distance_goes_back():
-    blocks = [([0, 1, 2], [0, 1, 2]), ([3, 3, np.nan, 4], [3, 3, 9, 4]),    # standing, a NaN
+def test_drives_split_where_the_distance_goes_back_or_jumps_a_hole():
+    blocks = [([0, 1, 2], [0, 1, 2]), ([3, 3, np.nan, 4], [3, 3, 9, 4]),    # standing, a NaN (1-m steps)
               ([5, 1, 2], [5, 1, 2]),                                      # restart inside a block
-              ([0.5, 3], [0.5, 3])]                                        # and at a block's start
+              ([0.5, 1.5], [0.5, 1.5]),                                    # and at a block's start
+              ([9.0, 9.5], [9.0, 9.5]),                                    # a hole (7.5 m) at a block's start
+              ([1e308, 1.5e308], [0, 0]), ([20, 21], [1e308, 1e308])]          # sums that overflow: left out
     _, drives = road_drives(_Bag(blocks))
-    assert [d[0].tolist() for d in drives] == [[0, 1, 2, 3, 4, 5], [1, 2], [0.5, 3]]
-    assert [d[1].tolist() for d in drives] == [[0, 1, 2, 3, 4, 5], [1, 2], [0.5, 3]]
+    want = [[0, 1, 2, 3, 4, 5], [1, 2], [0.5, 1.5], [9.0, 9.5]]
+    assert [d[0].tolist() for d in drives] == want and [d[1].tolist() for d in drives] == want
 
 
 def test_plot_roughness_data(capsys, tmp_path):

@@ -561,3 +561,15 @@ def test_iso_fit_band_follows_the_profile():
 def test_docs_exist():
     text = (ROOT / 'docs' / 'roughness.md').read_text()
     assert 'E1926' in text and 'ISO 8608' in text and 'Delta(s)' in text
+
+
+def test_drive_starts_where_the_distance_goes_back_or_jumps_a_hole():
+    """A new drive at a distance going back (a restart, a looping bag) and at a forward step longer than
+    MAX_STEP_M (a hole: no straight line is interpolated over it); standing still and steps up to
+    MAX_STEP_M (a profile sampled at 0.25 m, ASTM E1926's base length) continue the drive."""
+    x = np.array([0.0, 0.25, 0.25, 0.5, 0.5 + R.MAX_STEP_M, 2.0 + R.MAX_STEP_M, 1.0, 1.1, 1e9])
+    assert R.drive_starts(x).tolist() == [5, 6, 8]
+    assert R.drive_starts(x, last=-1.5).tolist() == [0, 5, 6, 8]      # 1.5 m after the last sample: a hole
+    assert R.drive_starts(x, last=-1.0).tolist() == [5, 6, 8]         # 1 m: MAX_STEP_M, still road
+    assert R.drive_starts(x, last=0.0).tolist() == [5, 6, 8]
+    assert R.drive_starts(np.zeros(0)).size == 0

@@ -139,7 +139,14 @@ def test_road_roughness_segments_are_the_offline_iri(spectral):
     # a distance that goes back (a restarted source): the roughness starts afresh, counted
     pub.publish(road_block(0, x, z, seq=n))
     assert probe.spin_until(lambda: road_status(got).get('resets') == '1', 10.0), road_status(got)
-    assert proc.alive()
+    # a hole: 1e9 m forward (interpolating over it took a 298 GiB array and killed the node) starts afresh
+    # too, counted; elevations of 1e308 m, finite but beyond the arithmetic (it crashed the node): refused
+    pub.publish(road_block(0, x + 1e9, z, seq=n + N_BLOCK))
+    assert probe.spin_until(lambda: road_status(got).get('resets') == '2', 10.0), road_status(got)
+    pub.publish(road_block(0, x + 1e9 + 1.0, np.full(n, 1e308), seq=n + 2 * N_BLOCK))
+    assert probe.spin_until(lambda: road_status(got).get('dropped_malformed') == str(N_BLOCK), 10.0), \
+        road_status(got)
+    assert proc.alive(), proc.output()
 
 
 def test_live_roughness_under_the_road_publishers_clock(ros):
