@@ -10,8 +10,9 @@ same numbers.
 Readings.  ``push_reading(sensor, t_ns, value)`` with ``sensor`` one of the
 stream's sensors ('body', 'hub', 'travel': raw values with gravity as the
 sensors give them) and ``t_ns`` the instant the reading represents, a
-multiple of 1 / ``sensors.rate`` (a stamp off that grid by more than 1 us
-is refused, ``dropped_offgrid``).  The instants are processed strictly in
+multiple of 1 / ``sensors.rate`` (a stamp off that grid by more than 1 us,
+or an instant builtin_interfaces/Time cannot carry, 2^31 s on, is refused,
+``dropped_offgrid``).  The instants are processed strictly in
 time order, each one RideObserver step:
 
 * an instant is processed when every sensor has a reading for it, or, when
@@ -135,6 +136,10 @@ class Estimate:
     speed: float
     missing: int
     nis: float
+
+
+#: instants at or beyond 2^31 s (either way) have no builtin_interfaces/Time (int32 seconds)
+_TIME_LIMIT_NS = 2 ** 31 * 1_000_000_000
 
 
 def _new_counters(sensors) -> dict:
@@ -393,7 +398,7 @@ class ObserverStream:
         t_ns = int(t_ns)
         P = self.period_ns
         k = (t_ns + P // 2) // P
-        if abs(t_ns - k * P) > OFFGRID_NS:
+        if abs(t_ns - k * P) > OFFGRID_NS or not -_TIME_LIMIT_NS <= k * P < _TIME_LIMIT_NS:
             c['dropped_offgrid'] += 1
             return []
         out = []

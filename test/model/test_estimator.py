@@ -206,10 +206,14 @@ def test_late_offgrid_duplicate_readings_counted(values, truth):
     assert s.push_reading('hub', T0 + 200 * P + 3000, 9.8) == []           # 3 us off the grid
     assert s.push_reading('hub', T0 + 200 * P + 800, Y[200, 1]) == []      # within 1 us: on the grid
     assert s.push_reading('hub', T0 + 200 * P, 1e6) == []                  # second reading for instant 200
+    # an instant no builtin_interfaces/Time carries (sec 2^31 - 1 rounds up to 2^31 s: the node crashed
+    # publishing its estimate) is off the grid too, and takes nothing from the run
+    assert s.push_reading('body', (2**31 - 1) * 10**9 + 999_999_999, 9.8) == []
     est += s.push_reading('body', T0 + 200 * P, Y[200, 0])
     est += feed_from(s, Y, sensors, 201)
     c = s.counters
-    assert c['dropped_late'] == 1 and c['dropped_offgrid'] == 1 and c['dropped_duplicate'] == 1
+    assert c['dropped_late'] == 1 and c['dropped_offgrid'] == 2 and c['dropped_duplicate'] == 1
+    assert c['resets'] == 0
     _, ref = reference(values, Y, sensors)
     assert_equal_to(est, ref, np.arange(300 - L))
 
