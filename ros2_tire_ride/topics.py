@@ -25,6 +25,20 @@ ESTIMATED_FORCE_TOPIC = 'ride/estimated_contact_force'
 ESTIMATED_ROAD_TOPIC = 'road/estimated_profile'
 #: sensor name (model/sensors.py) -> topic
 SENSOR_TOPICS = {'body': IMU_TOPIC, 'hub': HUB_IMU_TOPIC, 'travel': TRAVEL_TOPIC}
+#: the joint of suspension/travel (sensor_msgs/JointState) whose position is the travel
+TRAVEL_JOINT = 'suspension'
+
+
+def travel_reading(msg) -> float:
+    """The suspension travel (m) of a sensor_msgs/JointState (rclpy or rosbags): the position of joint
+    :data:`TRAVEL_JOINT`, or the only position of a message that names no joint; NaN (a dropped reading,
+    counted) when there is none: no such joint, or names and positions of different lengths."""
+    names, pos = list(msg.name), msg.position
+    if names and len(names) == len(pos) and TRAVEL_JOINT in names:
+        return float(pos[names.index(TRAVEL_JOINT)])
+    if not names and len(pos) == 1:
+        return float(pos[0])
+    return float('nan')
 
 #: RideState array field -> hybrid-model output (``model.modal.DEFAULT_OUTPUTS``); road_elevation is Z_r
 STATE_FIELDS = {'z_s': 'Z_s', 'z_s_rate': 'Z_s_rate', 'hub_height': 'hub', 'tire_deflection': 'Z_u',

@@ -107,9 +107,10 @@ def node_cmd(name, *ros_args, params=CONFIG):
 
 
 def write_road_bag(path, seconds=4.0, fs=1000.0, speed=19.2, t0_ns=1_000_000_000, storage='mcap', distro='kilted',
-                   speeds=None, values=None, block=5):
+                   speeds=None, values=None, block=5, mangle=None):
     """A RoadProfile bag of the suite's road (synthesized as the road publisher does), in blocks of
-    ``block`` samples, rosbags-serialized; ``speeds(t)`` gives each block's speed."""
+    ``block`` samples, rosbags-serialized; ``speeds(t)`` gives each block's speed; ``mangle(k0, msg)``
+    may spoil the block of first sample ``k0`` (bad-input tests)."""
     from ros2_tire_ride.bag.typestore import ROAD_TYPE, suite_typestore
     from ros2_tire_ride.bag.writer import BagWriter, default_qos
     from ros2_tire_ride.model.parameters import load_parameter_file
@@ -133,6 +134,8 @@ def write_road_bag(path, seconds=4.0, fs=1000.0, speed=19.2, t0_ns=1_000_000_000
                 stamp=T['builtin_interfaces/msg/Time'](sec=ns // 10 ** 9, nanosec=ns % 10 ** 9), frame_id='road'),
                 sample_period=1.0 / fs, sequence=k0, speed=float(vk), distance=xs,
                 elevation=np.asarray(z, float), elevation_rate=vk * np.asarray(slope, float))
+            if mangle is not None:
+                mangle(k0, m)
             w.write(c, ns, bytes(ts.serialize_cdr(m, ROAD_TYPE)))
             x += vk * k.size / fs
     return Path(path)

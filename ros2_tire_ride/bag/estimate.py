@@ -22,15 +22,15 @@ data (the road's slow part included, which the fixed lag cannot see yet).
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..model.estimator import ObserverStream
+from ..model.integrator import block_fault
 from ..model.observer import RideObserver, compare_on_grid
-from ..topics import ESTIMATE_FIELDS, SENSOR_TOPICS, block_last_ns, truth_from_states
+from ..topics import ESTIMATE_FIELDS, SENSOR_TOPICS, block_last_ns, travel_reading, truth_from_states
 from .errors import BagError
 from .reader import BagReader, stamp_ns
 from .typestore import (
@@ -78,7 +78,7 @@ class BagEstimate:
 
     @property
     def lost(self) -> dict:
-        return {k: self.counters[k] for k in ObserverStream.LOSS if self.counters[k]}
+        return {k: self.counters[k] for k in (*ObserverStream.LOSS, 'malformed_road_blocks') if self.counters.get(k)}
 
     def as_dict(self, series: bool = False) -> dict:
         d = {'bag': self.bag, 'sensors': '+'.join(self.sensors), 'lag': self.lag, 'rate': self.rate,
@@ -118,6 +118,7 @@ def estimate_bag(path, values: dict, *, sensors=None, lag: float | None = None, 
                             wait_for_speed=True)
     source = speed_source or values['observer.speed_source']
     est = []
+    malformed = 0                             # road blocks refused (the node's malformed_road_blocks)
     with BagReader(path) as bag:
         topics = {s: _topic(bag, _TYPES[s], SENSOR_TOPICS[s], f"the {s} sensor of observer.sensors "
                             f"{'+'.join(stream.sensors)}") for s in stream.sensors}
@@ -132,14 +133,14 @@ def estimate_bag(path, values: dict, *, sensors=None, lag: float | None = None, 
                 t = stamp_ns(msg.header.stamp)
                 if source == 'odom':
                     est += stream.push_speed(t, msg.twist.twist.linear.x)
+                elif block_fault(msg.sample_period, len(msg.elevation), len(msg.elevation_rate),
+                                 len(msg.distance)) is not None:
+                    malformed += 1            # as the node: refused whole, its speed not taken
                 else:                         # a road block has said the speed up to its last sample
                     est += stream.push_speed(t, msg.speed, block_last_ns(t, len(msg.elevation), msg.sample_period))
             else:
                 s, t = sensor_of[name], stamp_ns(msg.header.stamp)
-                if s == 'travel':
-                    v = msg.position[0] if len(msg.position) else math.nan
-                else:
-                    v = msg.linear_acceleration.z
+                v = travel_reading(msg) if s == 'travel' else msg.linear_acceleration.z
                 est += stream.push_reading(s, t, v)
         est += stream.flush(tail=True)
         states = [m for _, m in bag.read(_state_topic(bag))] if _has_state(bag) else []
@@ -155,7 +156,8 @@ def estimate_bag(path, values: dict, *, sensors=None, lag: float | None = None, 
                       t_ns=np.array([e.t_ns for e in est], np.int64),
                       values={n: np.array([e.values[n] for e in est]) for n in names},
                       std={n: np.array([e.std[n] for e in est]) for n in names},
-                      speed=np.array([e.speed for e in est]), counters=dict(stream.counters))
+                      speed=np.array([e.speed for e in est]),
+                      counters={**stream.counters, 'malformed_road_blocks': malformed})
     _compare(res, states, warmup)
     if live:
         res.recorded = _recorded(res, live_topic, live)

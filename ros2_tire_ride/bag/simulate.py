@@ -37,7 +37,7 @@ import numpy as np
 
 from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
-from ..model.integrator import RideIntegrator
+from ..model.integrator import RideIntegrator, block_fault
 from ..model.modal import DEFAULT_OUTPUTS
 from ..model.parameters import ParameterError
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
@@ -267,6 +267,7 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
         t_first = t_last = None
         qos = [default_qos(1000)]
         batch = _Batch()
+        refused_first = []                    # malformed blocks before the first good one (samples, sequence)
         road_cdr = HeaderLayout(field_types(ts, ROAD_TYPE))
         with BagWriter(out_path, storage=storage, distro=distro, typestore=ts) as w:
             sensors = simulated_sensors(values)
@@ -288,6 +289,17 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
                 z = np.asarray(msg.elevation, float)
                 zd = np.asarray(msg.elevation_rate, float)
                 speed = float(msg.speed)
+                n += z.size
+                if copy_road:
+                    w.write(c_road, t_ns, raw)
+                fault = block_fault(msg.sample_period, z.size, zd.size, len(msg.distance))
+                if fault is not None:
+                    flush()                   # as the node: refused whole, its sequence counting, its speed not taken
+                    if integ is None:
+                        refused_first.append((z.size, msg.sequence, fault))
+                    else:
+                        integ.refuse_block(z.size, msg.sequence)
+                    continue
                 if integ is None:
                     try:
                         model = HybridModel.from_values(values, speed, outputs=outputs)
@@ -296,6 +308,8 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
                                        f'parameters: {exc}') from None
                     integ = RideIntegrator(model, values['model.integration_rate'], values['model.publish_rate'],
                                            values['model.max_gap'])
+                    for k, seq, _fault in refused_first:
+                        integ.refuse_block(k, seq)
                     speeds.append(speed)
                 elif speed == speed and abs(speed - integ.model_speed) > tol and \
                         (refused_speed is None or abs(speed - refused_speed) > tol):
@@ -313,15 +327,15 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
                         speeds.append(speed)
                 if refused_speed is not None and abs(speed - refused_speed) <= tol:
                     refused += z.size
-                if copy_road:
-                    w.write(c_road, t_ns, raw)
                 if not batch.continues(msg, t0, z, zd):
                     flush()
                 batch.add(msg, t0, z, zd)
-                n += z.size
                 if z.size:
                     t_first = t0 if t_first is None else t_first
                     t_last = t0 + int(round((z.size - 1) * msg.sample_period * 1e9))
+            if integ is None:
+                raise BagError(bag.path, f'topic {name}: every road block is malformed, the first: '
+                               f'{refused_first[0][2]}')
             flush()
             outputs = w.counts[out.c_force.id]
             blocks = w.counts[out.c_state.id]

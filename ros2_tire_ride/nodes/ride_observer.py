@@ -67,7 +67,7 @@ from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, header_double
 from ..model.estimator import ObserverStream
 from ..model.integrator import block_fault
 from ..model.parameters import check_road_band, hybrid_from_flat
-from ..topics import ESTIMATE_FIELDS, SENSOR_LATENCY_NS, SENSOR_TOPICS, block_last_ns
+from ..topics import ESTIMATE_FIELDS, SENSOR_LATENCY_NS, SENSOR_TOPICS, block_last_ns, travel_reading
 from .common import (
     ESTIMATE_TOPIC,
     ESTIMATED_FORCE_TOPIC,
@@ -226,7 +226,7 @@ class RideObserverNode(Node):
         return cb
 
     def _on_travel(self, msg: JointState):
-        self._reading('travel', msg.header.stamp, msg.position[0] if len(msg.position) else math.nan)
+        self._reading('travel', msg.header.stamp, travel_reading(msg))
 
     def _reading(self, name, stamp, value):
         self._reading_ns(name, stamp.sec * _NS + stamp.nanosec, value)

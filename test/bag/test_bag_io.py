@@ -797,6 +797,50 @@ def test_simulate_equals_a_second_discretization_and_writes_the_node_topics(tmp_
     assert all(m.header.frame_id == 'base_link' for _, m in a)
 
 
+def _spoil(k0, m):
+    """Malformed road blocks as a faulty source sends them: a NaN and an infinite sample period, an
+    elevation_rate one sample short in two blocks in a row (they were batched together: a numpy broadcast
+    error), the very first block too (before any model exists)."""
+    if k0 in (0, 1000):
+        m.sample_period = math.nan
+    elif k0 == 1005:
+        m.sample_period = math.inf
+    elif k0 in (1010, 1015):
+        m.elevation_rate = m.elevation_rate[:-1]
+
+
+def test_simulate_refuses_malformed_blocks_whole_as_the_node(tmp_path):
+    """bag simulate (a traceback on these before) against the node's own path, RideIntegrator.push_block
+    block by block: the same counters (20 + 5 samples refused, the sequence counting: nothing lost; the
+    20-ms hole bridged) and the same knots to rounding; bag estimate refuses the same blocks' speeds."""
+    from ros2_tire_ride.bag.estimate import estimate_bag
+    from ros2_tire_ride.bag.simulate import simulate_bag
+    from ros2_tire_ride.model.hybrid import HybridModel
+    from ros2_tire_ride.model.integrator import RideIntegrator
+    road = write_road_bag(tmp_path / 'road', seconds=3.0, mangle=_spoil)
+    res = simulate_bag(road, VALUES, tmp_path / 'out', copy_road=True)
+    integ = RideIntegrator(HybridModel.from_values(VALUES, 19.2), VALUES['model.integration_rate'],
+                           VALUES['model.publish_rate'], VALUES['model.max_gap'])
+    ref = []
+    with BagReader(road) as b:
+        for _, m in b.read('/road/profile'):
+            ref += integ.push_block(stamp_ns(m.header.stamp), m.sample_period, m.elevation, m.elevation_rate,
+                                    m.speed, m.sequence).blocks
+    want = integ.counters.as_dict()
+    assert want['dropped_malformed'] == 25 and want['lost'] == 0 and want['gaps'] == 1 and want['bridged'] > 0
+    del want['messages']                          # (bag simulate pushes a batch of blocks at a time)
+    assert {k: v for k, v in res.counters.items() if k != 'messages'} == want, (res.counters, want)
+    with BagReader(tmp_path / 'out') as b:
+        got = np.concatenate([m.t_z for _, m in b.read('/ride/state')])
+    ref_tz = np.concatenate([blk.y[:, blk.names.index('T_z')] for blk in ref])
+    assert got.size == ref_tz.size and np.max(np.abs(got - ref_tz)) < 1e-9 * np.sqrt(np.mean(ref_tz ** 2))
+    est = estimate_bag(tmp_path / 'out', VALUES)
+    assert est.counters['malformed_road_blocks'] == 5 and est.lost['malformed_road_blocks'] == 5
+    every = write_road_bag(tmp_path / 'bad', seconds=0.02, mangle=lambda k0, m: _spoil(0, m))
+    with pytest.raises(BagError, match='every road block is malformed, the first: sample_period nan'):
+        simulate_bag(every, VALUES, tmp_path / 'none')
+
+
 def test_simulate_what_if_speed_changes_and_refused_speeds(tmp_path):
     from ros2_tire_ride.bag.simulate import simulate_bag
     from ros2_tire_ride.model.parameters import hybrid_from_flat
