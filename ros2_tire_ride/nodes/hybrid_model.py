@@ -90,7 +90,9 @@ MODEL_PARAMS = ('speed', 'tire.a', 'tire.b', 'tire.h', 'tire.rho', 'tire.E', 'ti
                 'sensors.rate', 'sensors.seed', 'sensors.accel_density', 'sensors.accel_bias',
                 'sensors.accel_bias_walk', 'sensors.travel_noise')
 SENSOR_PARAMS = tuple(p for p in MODEL_PARAMS if p.startswith('sensors.'))
-READ_ONLY = ('model.integration_rate', 'model.publish_rate') + SENSOR_PARAMS
+#: set at start only: the rates shape every stream; ``speed`` is the model's speed before the first road block,
+#: after which the model follows the road's speed (a runtime set was taken and silently had no effect)
+READ_ONLY = ('speed', 'model.integration_rate', 'model.publish_rate') + SENSOR_PARAMS
 POLL_S = 0.005            # while a model is being built: how often to look whether it is ready
 REFUSAL_LOG_S = 10.0      # a kind of malformed road block is said at most this often (wall time)
 

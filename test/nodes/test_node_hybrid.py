@@ -191,6 +191,8 @@ def test_parameter_refusals_keep_the_model(harness, road):
     assert not r.successful and 'critical speed' in r.reason, r.reason
     r = set_parameter(harness.probe, client, 'model.integration_rate', 1000.0)
     assert not r.successful                                            # read-only
+    r = set_parameter(harness.probe, client, 'speed', 30.0)            # the model follows the road's speed:
+    assert not r.successful and 'read-only' in r.reason, r.reason     # taken, it had no effect
     r = set_parameter(harness.probe, client, 'vehicle.k', 30000.0)
     assert r.successful, r.reason
     z, zd = road
