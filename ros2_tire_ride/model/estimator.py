@@ -75,6 +75,7 @@ import numpy as np
 from .observer import RideObserver, build_observer
 from .parameters import ParameterError, hybrid_from_flat
 from .sensors import SENSOR_OUTPUTS, noise_from_values, observer_sensors
+from .statistics import MIN_PREDICTION_SPEED
 
 __all__ = ['Estimate', 'ObserverStream', 'MISSING_BITS', 'OFFGRID_NS', 'MAX_LAG_STEPS', 'design_values_changed',
            'stream_grid']
@@ -244,6 +245,9 @@ class ObserverStream:
         """Why the parameters refuse speed ``v`` (None: they take it)."""
         if not math.isfinite(v) or v <= 0:
             return f'speed {v!r} m/s: must be finite and > 0'
+        if v < MIN_PREDICTION_SPEED:           # (the design's road prior degenerates: scipy's 'infs or NaNs')
+            return (f'speed {v!r} m/s: below the {MIN_PREDICTION_SPEED:g} m/s the observer is designed for (its road '
+                    'prior, the band v n_min .. v n_max, shrinks to nothing)')
         try:
             hybrid_from_flat(self.values, speed=v)
         except ValueError as exc:

@@ -356,6 +356,8 @@ def test_a_refused_speed_is_refused_once_and_the_design_kept(values, truth):
     assert len(est) == 400 - L and all(e.speed == SPEED for e in est) and not s.holding
     s.push_speed(T0 + 400 * P, -3.0)
     assert s.counters['refused_speeds'] == 2 and s.refused[0] == -3.0
+    s.push_speed(T0 + 400 * P, 0.05)                        # creeping: the design's road prior has no band
+    assert s.counters['refused_speeds'] == 3 and 'below the 0.1 m/s the observer is designed for' in s.refused[1]
     _, ref = reference(values, Y)
     assert_equal_to(est, ref, np.arange(400 - L))
     # a build the caller's worker failed: refused, the instants held go on with the running design
@@ -363,7 +365,7 @@ def test_a_refused_speed_is_refused_once_and_the_design_kept(values, truth):
     est = feed_from(s, matrix(truth, ('body',))[:410], ('body',), 400)
     assert s.holding and s.needs_design() == V2
     est = s.refuse(V2, 'a failed build')
-    assert len(est) == 10 and s.counters['refused_speeds'] == 3 and not s.holding and s.needs_design() is None
+    assert len(est) == 10 and s.counters['refused_speeds'] == 4 and not s.holding and s.needs_design() is None
 
 
 def test_a_silent_sensor_holds_instants_until_max_gap_or_flush(values, truth):
