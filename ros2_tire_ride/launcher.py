@@ -426,7 +426,7 @@ def _log_estimates(got, values, log, cutoff_ns: int):
 
 #: diagnostics keys that mean lost, dropped, bridged or restarted input (both nodes)
 LOSS_KEYS = ('lost', 'dropped_nonfinite', 'dropped_backwards', 'dropped_malformed', 'gaps', 'bridged', 'resets',
-             'missing', 'dropped_late', 'dropped_duplicate', 'dropped_offgrid', 'dropped_no_design')
+             'missing', 'dropped_range', 'dropped_late', 'dropped_duplicate', 'dropped_offgrid', 'dropped_no_design')
 _SHOWN = ('messages', 'samples', 'received', 'received_body', 'received_hub', 'received_travel', 'estimates',
           'swaps', 'refused_speeds') + LOSS_KEYS
 

@@ -19,9 +19,10 @@ publishes:
 A report for t is made once the first sample stamped at or after t has
 arrived (the stream is in order), so it never depends on when a timer
 fired, and fed the same blocks the node and the offline tool give the same
-numbers bit for bit.  Input rules: non-finite samples are dropped and
-counted; a stamp that goes back by more than ``model.max_gap`` (a looping bag)
-starts afresh, smaller steps back are dropped and counted; a block whose
+numbers bit for bit.  Input rules: non-finite samples (and samples whose
+fourth power, the VDV's, would be: beyond 1e75) are dropped and counted; a
+stamp that goes back by more than ``model.max_gap`` (a looping bag) starts
+afresh, smaller steps back are dropped and counted; a block whose
 ``sequence`` skips samples counts them as lost; a malformed block
 (:func:`state_fault`: a sample period outside the integration rates the schema
 allows, signals not n x 6) is refused whole and counted, its sequence still
@@ -46,6 +47,9 @@ __all__ = ['RideAnalyzer', 'RideReport', 'RideSpectra', 'AnalyzerCounters', 'sta
 
 _NS = 1_000_000_000
 _RATE = SPECS['model.integration_rate']
+#: a sample beyond this magnitude is dropped as non-finite: its fourth power (VDV) overflows, and one a_s of
+#: 1e200 made a_w, MTVV and VDV infinite for the rest of the run
+_LARGEST = 1e75
 
 
 def state_fault(period, shape) -> str | None:
@@ -222,8 +226,8 @@ class RideAnalyzer:
         if not math.isfinite(speed):
             c.dropped_nonfinite += n
             return [], []
-        if not np.isfinite(y).all():
-            ok = np.all(np.isfinite(y), axis=1)
+        if not np.isfinite(y).all() or np.abs(y).max(initial=0.0) > _LARGEST:
+            ok = np.all(np.abs(y) <= _LARGEST, axis=1)              # (False for NaN)
             c.dropped_nonfinite += int(n - ok.sum())
             stamps, y = stamps[ok], y[ok]
         reports, spectra = [], []

@@ -26,7 +26,8 @@ time order, each one RideObserver step:
   ``model.max_gap``, or a reading more than ``model.max_gap`` before the
   last instant processed (a restarted source, a looping bag), restarts the
   filter from its prior (``resets``);
-* a non-finite value is treated as missing (``dropped_nonfinite``); a
+* a non-finite value is treated as missing (``dropped_nonfinite``), and so is
+  one no such sensor reads (:data:`PLAUSIBLE_READING`, ``dropped_range``); a
   reading for an instant already processed is dropped (``dropped_late``),
   a second one for an instant pending too (``dropped_duplicate``).
 
@@ -74,7 +75,7 @@ import numpy as np
 
 from .observer import RideObserver, build_observer
 from .parameters import ParameterError, hybrid_from_flat
-from .sensors import SENSOR_OUTPUTS, noise_from_values, observer_sensors
+from .sensors import G0, SENSOR_OUTPUTS, noise_from_values, observer_sensors
 from .statistics import MIN_PREDICTION_SPEED
 
 __all__ = ['Estimate', 'ObserverStream', 'MISSING_BITS', 'OFFGRID_NS', 'MAX_LAG_STEPS', 'design_values_changed',
@@ -139,6 +140,10 @@ class Estimate:
     nis: float
 
 
+#: the largest magnitude a reading can have (SI): 1000 g for the accelerometers (automotive crash sensors
+#: saturate at 500 g, the ADXL313 of the defaults at 4 g), 10 m of suspension travel; beyond it a reading is
+#: refused (``dropped_range``): a 1e20 m/s^2 reading kept the estimates off for seconds, 1e308 made them NaN
+PLAUSIBLE_READING = {'body': 1000 * G0, 'hub': 1000 * G0, 'travel': 10.0}
 #: instants at or beyond 2^31 s (either way) have no builtin_interfaces/Time (int32 seconds)
 _TIME_LIMIT_NS = 2 ** 31 * 1_000_000_000
 
@@ -146,8 +151,8 @@ _TIME_LIMIT_NS = 2 ** 31 * 1_000_000_000
 def _new_counters(sensors) -> dict:
     c = {f'received_{s}': 0 for s in SENSOR_OUTPUTS}
     c.update(instants=0, estimates=0, missing=0, gaps=0, resets=0, swaps=0, refused_speeds=0,
-             dropped_nonfinite=0, dropped_late=0, dropped_duplicate=0, dropped_offgrid=0, dropped_no_design=0,
-             ignored=0)
+             dropped_nonfinite=0, dropped_range=0, dropped_late=0, dropped_duplicate=0, dropped_offgrid=0,
+             dropped_no_design=0, ignored=0)
     return c
 
 
@@ -163,7 +168,7 @@ class ObserverStream:
     """
 
     #: counters that mean input was lost (dropped, missing, bridged by prediction, restarted)
-    LOSS = ('missing', 'gaps', 'resets', 'dropped_nonfinite', 'dropped_late', 'dropped_duplicate',
+    LOSS = ('missing', 'gaps', 'resets', 'dropped_nonfinite', 'dropped_range', 'dropped_late', 'dropped_duplicate',
             'dropped_offgrid', 'dropped_no_design')
 
     def __init__(self, values: Mapping, sensors: Sequence[str] | str | None = None, lag: float | None = None,
@@ -425,10 +430,12 @@ class ObserverStream:
             return out
         self._have[k] |= 1 << j
         v = float(value)
-        if math.isfinite(v):
-            row[j] = v
-        else:
+        if not math.isfinite(v):
             c['dropped_nonfinite'] += 1
+        elif abs(v) > PLAUSIBLE_READING[sensor]:
+            c['dropped_range'] += 1          # no such sensor reads that: one would throw the filter off for good
+        else:
+            row[j] = v
         if k > self._newest.get(sensor, -(2 ** 62)):
             self._newest[sensor] = k
         return out + self._process()

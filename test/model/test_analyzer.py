@@ -137,12 +137,14 @@ def test_nonfinite_backwards_and_jumps_back(values):
     an = RideAnalyzer(values)
     bad = y[100:110].copy()
     bad[3, 2] = math.nan
+    bad[5, 5] = 1e200                      # finite, but its fourth power (VDV) is not: a_w was inf for good
     an.push(T0, H, y[:100], 19.2, 0)
     an.push(T0 + 50_000_000, H, bad, 19.2, 100)
-    assert an.counters.dropped_nonfinite == 1 and an.counters.received == 109
+    assert an.counters.dropped_nonfinite == 2 and an.counters.received == 108
     an.push(T0 + 54_000_000, H, y[108:114], 19.2, 110)     # 6 samples from 54 ms: 54.0, 54.5 already seen
     assert an.counters.dropped_backwards == 2
-    an.push(T0 + 57_000_000, H, y[114:4000], 19.2, 116)
+    r, _ = an.push(T0 + 57_000_000, H, y[114:4000], 19.2, 116)
+    assert all(math.isfinite(r[-1].comfort[k]) for k in ('a_w', 'running_rms', 'mtvv', 'vdv'))
     n_before = an.counters.received
     # a jump back by more than model.max_gap (a looping bag): a fresh start
     reports, _ = an.push(T0 - 2_000_000_000, H, y[:4000], 19.2, 0)

@@ -209,12 +209,18 @@ def test_late_offgrid_duplicate_readings_counted(values, truth):
     # an instant no builtin_interfaces/Time carries (sec 2^31 - 1 rounds up to 2^31 s: the node crashed
     # publishing its estimate) is off the grid too, and takes nothing from the run
     assert s.push_reading('body', (2**31 - 1) * 10**9 + 999_999_999, 9.8) == []
+    # 1e20 m/s^2 on the hub: no accelerometer reads that (it kept the estimates off for seconds, 1e308 made
+    # them NaN for good): refused as the instant's missing hub reading, counted
+    hub_at_205 = Y[205, 1]
+    Y[205, 1] = 1e20
     est += s.push_reading('body', T0 + 200 * P, Y[200, 0])
     est += feed_from(s, Y, sensors, 201)
     c = s.counters
     assert c['dropped_late'] == 1 and c['dropped_offgrid'] == 2 and c['dropped_duplicate'] == 1
-    assert c['resets'] == 0
+    assert c['resets'] == 0 and c['dropped_range'] == 1
+    Y[205, 1] = math.nan                                                   # the reference: that reading missing
     _, ref = reference(values, Y, sensors)
+    Y[205, 1] = hub_at_205
     assert_equal_to(est, ref, np.arange(300 - L))
 
 
