@@ -120,7 +120,9 @@ class Probe:
             self._step(step)
         return cond()
 
-    def wait_future(self, fut, timeout=10.0):
+    def wait_future(self, fut, timeout=60.0):
+        # (a bound on a hang, not on speed: on one core beside a busy loop a node just started took more than
+        # 10 s to answer its first parameter call)
         ok = self.spin_until(fut.done, timeout)
         assert ok, 'service call timed out'
         return fut.result()
@@ -135,7 +137,7 @@ class Probe:
 def parameter_client(probe: Probe, node_name: str):
     from rclpy.parameter_client import AsyncParameterClient
     client = AsyncParameterClient(probe.node, node_name)
-    assert probe.spin_until(lambda: client.services_are_ready(), 20.0), f'{node_name}: no parameter services'
+    assert probe.spin_until(lambda: client.services_are_ready(), 60.0), f'{node_name}: no parameter services'
     return client
 
 
