@@ -118,14 +118,14 @@ def analyze_bag(path, values: dict, *, topic: str | None = None, window: float |
     reports = []
     for m in msgs:
         t0 = stamp_ns(m.header.stamp)
+        if end_ns is not None and t0 > end_ns:
+            break
         try:
             y = signals_of(m)
         except ValueError:                          # signals of several lengths: refused whole, as the node
             an.refuse_block(t0, block_size(m), m.sequence)
             continue
         if end_ns is not None:
-            if t0 > end_ns:
-                break
             if state_fault(m.sample_period, y.shape) is None:
                 n_in = int(np.floor((end_ns - t0) / (m.sample_period * 1e9) + 1e-6)) + 1
                 y = y[:n_in]

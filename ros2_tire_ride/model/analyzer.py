@@ -181,14 +181,29 @@ class RideAnalyzer:
         return self.pred_speed
 
     # ---- input
+    def _jump(self, sequence, n: int) -> int:
+        """Samples the ``sequence`` of a block of ``n`` says were lost before it (0: none, or no count yet)."""
+        if sequence is None or self._seq_next is None or not n or sequence <= self._seq_next:
+            return 0
+        return int(sequence - self._seq_next)
+
+    def _room(self, t0_ns: int, h: float | None) -> float:
+        """Samples the stamps leave room for between the last sample taken and ``t0_ns`` at ``h`` s (0 without
+        a last sample or a period: then no jump of the sequence is a loss)."""
+        if self._t_last is None or not h:
+            return 0.0
+        return (int(t0_ns) - self._t_last) / (h * 1e9) - 1.0
+
     def refuse_block(self, t0_ns: int, n: int, sequence: int | None = None) -> None:
         """Count a ride block stamped ``t0_ns`` of ``n`` samples refused whole (malformed: :func:`state_fault`,
-        or signals of several lengths): its sequence still counts, so what follows is not counted lost."""
+        or signals of several lengths): its sequence still counts, so what follows is not counted lost; a
+        jump of the sequence before it is a loss as far as the stamps leave room for one."""
         c = self.counters
+        jump = self._jump(sequence, n)
+        if jump and jump <= self._room(t0_ns, 1.0 / self.fs if self.fs else None) + 0.5:
+            self._losses.append((int(t0_ns), jump))
+            c.lost += jump
         if sequence is not None:
-            if self._seq_next is not None and sequence > self._seq_next and n:
-                self._losses.append((int(t0_ns), int(sequence - self._seq_next)))
-                c.lost += int(sequence - self._seq_next)
             self._seq_next = int(sequence) + int(n)
         c.dropped_malformed += int(n)
 
@@ -205,17 +220,18 @@ class RideAnalyzer:
         c = self.counters
         n = y.shape[0]
         stamps = int(t0_ns) + np.round(np.arange(n) * (float(h) * 1e9)).astype(np.int64)
-        if (sequence is not None and self._seq_next is not None and sequence > self._seq_next and n
-                and self._t_last is not None and stamps[0] > self._t_last
-                and sequence - self._seq_next > (stamps[0] - self._t_last) / (h * 1e9) - 0.5):
-            # more samples missing than the stamps leave room for: the sequence is wrong, not the samples
-            self._seq_next = None                   # (so none is counted lost; the count goes on from it)
-            self.refuse_block(t0_ns, n, sequence)
-            return [], []
+        jump = self._jump(sequence, n)
+        if jump and jump > self._room(t0_ns, h) + 0.5:
+            if self._t_last is not None and stamps[0] > self._t_last:
+                # more samples missing than the stamps leave room for: the sequence is wrong, not the samples
+                self._seq_next = None               # (so none is counted lost; the count goes on from it)
+                self.refuse_block(t0_ns, n, sequence)
+                return [], []
+            jump = 0                                # no sample before it, or a stream going back: no loss
         if sequence is not None:
-            if self._seq_next is not None and sequence > self._seq_next and n:
-                self._losses.append((int(stamps[0]), int(sequence - self._seq_next)))
-                c.lost += int(sequence - self._seq_next)
+            if jump:
+                self._losses.append((int(stamps[0]), jump))
+                c.lost += jump
             self._seq_next = int(sequence) + n
         if n == 0:
             return [], []

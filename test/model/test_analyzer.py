@@ -192,6 +192,21 @@ def test_a_sequence_jump_the_stamps_leave_no_room_for_is_not_a_loss(values):
     assert all(r.samples_lost == 0 for r in reports) and an.counters.received == 4990
     an.push(T0 + round(5020 * H * 1e9), H, y[5020:5030], 19.2, base + 2020)     # samples 5000 .. 5019 missing
     assert an.counters.lost == 20 and an.counters.dropped_malformed == 10
+    # the rebased count on a malformed block, and on the very first block (no stamp before to measure by):
+    # no loss either; a real hole after it still is one
+    an = RideAnalyzer(values)
+    an.push(T0, H, y[:10], 19.2, 0)
+    an.push(T0 + 5_000_000, 0.0, y[10:20], 19.2, base)                          # sample_period 0: refused
+    reports = []
+    for k in range(20, 3000, 10):
+        reports += an.push(T0 + round(k * H * 1e9), H, y[k:k + 10], 19.2, base + k - 10)[0]
+    reports += an.push(T0 + round(3200 * H * 1e9), H, y[3200:5000], 19.2, base + 3190)[0]   # 200 missing
+    assert an.counters.lost == 200 and an.counters.dropped_malformed == 10
+    assert max(r.samples_lost for r in reports) == 200
+    first = RideAnalyzer(values)
+    first.refuse_block(T0, 10, 0)
+    first.push(T0 + 5_000_000, H, y[10:20], 19.2, base)
+    assert first.counters.lost == 0 and first.counters.received == 10
 
 
 def test_exponential_mean_squares_are_the_recursion(values):
