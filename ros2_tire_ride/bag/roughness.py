@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..model.integrator import block_fault
 from ..model.roughness import DEFAULT_RESAMPLE_DX, drive_starts, profile_roughness
 from .errors import BagError
 from .reader import BagReader
@@ -25,8 +26,8 @@ __all__ = ['road_drives', 'bag_roughness']
 def road_drives(bag: BagReader, topic: str | None = None):
     """(topic, [(x, z), ...]): the finite samples of the bag's RoadProfile blocks, split where the
     distance goes back or jumps a hole (:func:`~ros2_tire_ride.model.roughness.drive_starts`); as in the
-    node, non-finite samples, blocks whose sums overflow and samples that do not move on (standing still)
-    are left out."""
+    node, malformed blocks (``block_fault``), non-finite samples, blocks whose sums overflow and samples
+    that do not move on (standing still) are left out."""
     name = bag.find_topic(ROAD_TYPE, topic, suffix=ROAD_TOPIC)
     drives, xs, zs, last = [], [], [], -np.inf
 
@@ -39,13 +40,13 @@ def road_drives(bag: BagReader, topic: str | None = None):
     for _, msg in bag.read(name):
         x = np.asarray(msg.distance, float)
         z = np.asarray(msg.elevation, float)
-        if x.shape != z.shape:
-            raise BagError(bag.path, f'{name}: a block with {x.size} distances and {z.size} elevations')
+        if block_fault(msg.sample_period, z.size, len(msg.elevation_rate), x.size, need_distance=True):
+            continue                                 # as the node: a malformed block refused whole
         ok = np.isfinite(x) & np.isfinite(z)
         x, z = x[ok], z[ok]
         if x.size and not (np.isfinite(np.sum(x)) and np.isfinite(np.sum(z))):
             continue                                 # finite values whose arithmetic overflows: as the node
-        starts = set(drive_starts(x, None if last == -np.inf else last).tolist())   # back, or a hole
+        starts = set(drive_starts(x, None if last == -np.inf else last, msg.speed * msg.sample_period).tolist())
         cuts = sorted({0, x.size, *starts})
         for a, b in zip(cuts[:-1], cuts[1:]):
             if a in starts:

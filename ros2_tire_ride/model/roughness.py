@@ -52,18 +52,21 @@ BASE_LENGTH = 0.25
 INIT_LENGTH = 11.0
 #: Spacing (m) at which :func:`profile_roughness` resamples an irregularly spaced profile.
 DEFAULT_RESAMPLE_DX = 0.025
-#: A forward step between two profile samples longer than this (m, four base lengths) is a hole, not road:
-#: the stream starts a new drive there rather than interpolate a straight line over it (:func:`drive_starts`)
+#: A forward step between two profile samples longer than this (m, four base lengths), and than two of the
+#: stream's own sample spacings, is a hole, not road: the stream starts a new drive there rather than
+#: interpolate a straight line over it (:func:`drive_starts`)
 MAX_STEP_M = 1.0
 
 
-def drive_starts(x, last: float | None = None) -> np.ndarray:
+def drive_starts(x, last: float | None = None, spacing: float = 0.0) -> np.ndarray:
     """Indices of the samples of distances ``x`` (m; ``last`` the one before them) that start a new drive:
     the distance goes back (the source restarted, the road was replaced, a bag loops) or jumps forward by
-    more than :data:`MAX_STEP_M` (a hole in the data)."""
+    more than :data:`MAX_STEP_M` and more than twice the stream's sample ``spacing`` (m: speed x sample
+    period; a coarse stream, 10 Hz at 19.2 m/s, is not a hole at every sample) - a hole in the data."""
     x = np.asarray(x, float)
+    spacing = abs(float(spacing)) if math.isfinite(spacing) else 0.0
     prev = np.concatenate([[x[0] if last is None else last], x[:-1]]) if x.size else x
-    return np.flatnonzero((x < prev) | (x - prev > MAX_STEP_M))
+    return np.flatnonzero((x < prev) | (x - prev > max(MAX_STEP_M, 2.0 * spacing)))
 #: ISO 8608 band of the PSD classification, cycle/m.
 ISO8608_BAND = (0.011, 2.83)
 #: Lowest Welch bin index (n * segment length) used in the ISO 8608 fit (Hann bias <= 1/m^2 = 1.6 %).

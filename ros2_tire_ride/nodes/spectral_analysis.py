@@ -18,9 +18,12 @@ distances and elevations (resampled at 25 mm, ASTM E1926 IRI, segments of
 ``roughness.segment_length``); at every completed segment it publishes
 ``road/roughness`` (RoadRoughness: the segment's IRI, ISO 8608 class and
 G_d(n0), the running IRI since the start), stamped with the road sample that
-completed it.  Non-finite road samples are dropped and counted, a sequence
-gap counted as lost (the interpolation bridges it), a distance that goes back
-(a restarted source, a looping bag) restarts the roughness, counted as a reset.
+completed it.  Non-finite road samples are dropped and counted, a malformed
+block or one whose sums overflow refused whole and counted, a sequence gap
+counted as lost (the interpolation bridges it), a distance that goes back (a
+restarted source, a looping bag) or jumps forward over a hole (more than 1 m
+and two sample spacings, ``model.roughness.drive_starts``) restarts the
+roughness, counted as a reset.
 A change of ``roughness.segment_length`` restarts it too.
 
 The prediction is computed in a worker thread.  Under simulated time the
@@ -289,7 +292,7 @@ class SpectralAnalysisNode(Node):
             c.dropped_malformed += int(x.size)        # finite values whose arithmetic overflows (1e308 m)
             x = x[:0]
         if x.size:
-            starts = set(drive_starts(x, self.roughness.last_distance_m).tolist())   # back, or a hole
+            starts = set(drive_starts(x, self.roughness.last_distance_m, msg.speed * period).tolist())
             cuts = sorted({0, x.size, *starts})
             for a, b in zip(cuts[:-1], cuts[1:]):
                 if a in starts:                             # a restarted source, a looping bag, a hole

@@ -107,8 +107,11 @@ class _Bag:
         return '/road/profile'
 
     def read(self, name):
-        for x, z in self.blocks:
-            yield 0, SimpleNamespace(distance=np.asarray(x, float), elevation=np.asarray(z, float))
+        for b in self.blocks:
+            x, z = b[:2]
+            rate = b[2] if len(b) > 2 else np.zeros(len(z))
+            yield 0, SimpleNamespace(distance=np.asarray(x, float), elevation=np.asarray(z, float),
+                                     elevation_rate=np.asarray(rate, float), sample_period=1e-3, speed=19.2)
 
 
 def test_drives_split_where_the_distance_goes_back_or_jumps_a_hole():
@@ -116,7 +119,8 @@ def test_drives_split_where_the_distance_goes_back_or_jumps_a_hole():
               ([5, 1, 2], [5, 1, 2]),                                      # restart inside a block
               ([0.5, 1.5], [0.5, 1.5]),                                    # and at a block's start
               ([9.0, 9.5], [9.0, 9.5]),                                    # a hole (7.5 m) at a block's start
-              ([1e308, 1.5e308], [0, 0]), ([20, 21], [1e308, 1e308])]          # sums that overflow: left out
+              ([1e308, 1.5e308], [0, 0]), ([20, 21], [1e308, 1e308]),          # sums that overflow: left out
+              ([9.6, 9.7], [1, 1], [0.0]), ([9.8], [1, 2])]                   # malformed: refused, as the node
     _, drives = road_drives(_Bag(blocks))
     want = [[0, 1, 2, 3, 4, 5], [1, 2], [0.5, 1.5], [9.0, 9.5]]
     assert [d[0].tolist() for d in drives] == want and [d[1].tolist() for d in drives] == want

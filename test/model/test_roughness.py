@@ -573,3 +573,7 @@ def test_drive_starts_where_the_distance_goes_back_or_jumps_a_hole():
     assert R.drive_starts(x, last=-1.0).tolist() == [5, 6, 8]         # 1 m: MAX_STEP_M, still road
     assert R.drive_starts(x, last=0.0).tolist() == [5, 6, 8]
     assert R.drive_starts(np.zeros(0)).size == 0
+    coarse = 1.92 * np.arange(6.0)                                     # 10 Hz at 19.2 m/s: no hole
+    assert R.drive_starts(coarse, spacing=1.92).size == 0 and R.drive_starts(coarse).tolist() == [1, 2, 3, 4, 5]
+    coarse[4:] += 2.0                                                  # a sample lost: 3.92 m > 2 x 1.92 m
+    assert R.drive_starts(coarse, spacing=1.92).tolist() == [4] and R.drive_starts(x, spacing=math.nan).size == 3
