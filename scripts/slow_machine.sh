@@ -10,6 +10,7 @@ VENV=${VENV:-.venv}
 RUNS=${RUNS:-3}
 CORE=${CORE:-0}
 LOGDIR=${LOGDIR:-$(mktemp -d /tmp/slow_machine_XXXXXX)}
+mkdir -p "$LOGDIR"                     # (a LOGDIR given but not there made every run "exit 1 in 0 s")
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 taskset -c "$CORE" python3 -c 'while True: pass' &
 BUSY=$!
