@@ -26,6 +26,7 @@ and, unless one is set, a random ``ROS_DOMAIN_ID`` for itself and its children.
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import random
@@ -326,7 +327,7 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
     lossy = []
     for who, keys in counters.items():
         log(f'{who}: ' + ', '.join(f'{k} {kv}' for k, kv in keys.items()))
-        lossy += [f'{who} {k} {kv}' for k, kv in keys.items() if k in LOSS_KEYS and kv != '0']
+        lossy += [f'{who} {k} {kv}' for k, kv in keys.items() if k in loss_keys() and kv != '0']
     if stats.samples_lost or stats.samples_bridged:
         lossy.append(f'window: {stats.samples_lost} samples lost, {stats.samples_bridged} bridged')
     if record is not None:
@@ -424,11 +425,19 @@ def _log_estimates(got, values, log, cutoff_ns: int):
         else f'{head}; no comparison with the truth: {note}')
 
 
-#: diagnostics keys that mean lost, dropped, bridged or restarted input (both nodes)
-LOSS_KEYS = ('lost', 'dropped_nonfinite', 'dropped_backwards', 'dropped_malformed', 'gaps', 'bridged', 'resets',
-             'missing', 'dropped_range', 'dropped_late', 'dropped_duplicate', 'dropped_offgrid', 'dropped_no_design')
-_SHOWN = ('messages', 'samples', 'received', 'received_body', 'received_hub', 'received_travel', 'estimates',
-          'swaps', 'refused_speeds') + LOSS_KEYS
+_COUNTS = ('messages', 'samples', 'received', 'received_body', 'received_hub', 'received_travel', 'estimates',
+           'swaps', 'refused_speeds')
+
+
+@functools.lru_cache(maxsize=1)
+def loss_keys() -> tuple:
+    """Diagnostics keys that mean lost, dropped, bridged or restarted input, in the order printed: the nodes'
+    own loss counters (the LOSS of model/integrator.py, analyzer.py, estimator.py, which set their
+    /diagnostics WARN) and the hybrid node's bridged knots."""
+    from .model.analyzer import AnalyzerCounters
+    from .model.estimator import ObserverStream
+    from .model.integrator import IntegratorCounters
+    return tuple(dict.fromkeys((*IntegratorCounters.LOSS, 'bridged', *AnalyzerCounters.LOSS, *ObserverStream.LOSS)))
 
 
 def _final_counters(diag_msgs, end_ns: int, road_period_ns: int, observer: bool = False) -> dict | None:
@@ -453,7 +462,7 @@ def _final_counters(diag_msgs, end_ns: int, road_period_ns: int, observer: bool 
         kv = c.get((node, need[node]))
         if kv is None or int(kv.get('last_stamp_ns', -1)) < last[node]:
             return None
-        out[f'{node} ({need[node]})'] = {k: kv[k] for k in _SHOWN
+        out[f'{node} ({need[node]})'] = {k: kv[k] for k in _COUNTS + loss_keys()
                                          if k in kv and not (k.startswith('received_') and kv[k] == '0')}
     return out
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.integrator import block_fault
-from ..model.roughness import DEFAULT_RESAMPLE_DX, drive_starts, profile_roughness
+from ..model.roughness import DEFAULT_RESAMPLE_DX, drive_starts, profile_finite, profile_roughness
 from .errors import BagError
 from .reader import BagReader
 from .typestore import ROAD_TOPIC, ROAD_TYPE
@@ -44,7 +44,7 @@ def road_drives(bag: BagReader, topic: str | None = None):
             continue                                 # as the node: a malformed block refused whole
         ok = np.isfinite(x) & np.isfinite(z)
         x, z = x[ok], z[ok]
-        if x.size and not (np.isfinite(np.sum(x)) and np.isfinite(np.sum(z))):
+        if x.size and not profile_finite(x, z):
             continue                                 # finite values whose arithmetic overflows: as the node
         starts = set(drive_starts(x, None if last == -np.inf else last, msg.speed * msg.sample_period).tolist())
         cuts = sorted({0, x.size, *starts})

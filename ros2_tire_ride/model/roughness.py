@@ -20,7 +20,7 @@ from .road import ISO8608_CLASS_UPPER_LIMITS_M3, ISO8608_N0, iso8608_class
 
 __all__ = [
     'GoldenCar', 'GOLDEN_CAR', 'BASE_LENGTH', 'INIT_LENGTH', 'DEFAULT_RESAMPLE_DX', 'MAX_SEGMENTS', 'MAX_STEP_M',
-    'drive_starts',
+    'drive_starts', 'profile_finite',
     'ISO8608_BAND', 'ISO8608_CLASS_UPPER_LIMITS_M3', 'WELCH_MIN_BIN',
     'golden_car_state_space', 'golden_car_discrete', 'golden_car_frequency_response',
     'sinusoid_iri', 'base_samples', 'IRIResult', 'iri', 'iri_segments', 'resample_profile', 'profile_roughness',
@@ -56,6 +56,12 @@ DEFAULT_RESAMPLE_DX = 0.025
 #: stream's own sample spacings, is a hole, not road: the stream starts a new drive there rather than
 #: interpolate a straight line over it (:func:`drive_starts`)
 MAX_STEP_M = 1.0
+
+
+def profile_finite(x, z) -> bool:
+    """Whether distances ``x`` and elevations ``z`` are finite, and so are their sums: finite values whose
+    arithmetic overflows (1e308 m) are refused with the non-finite ones (one sum each, not an elementwise test)."""
+    return math.isfinite(float(np.sum(x))) and math.isfinite(float(np.sum(z)))
 
 
 def drive_starts(x, last: float | None = None, spacing: float = 0.0) -> np.ndarray:
@@ -850,8 +856,7 @@ class RoughnessAccumulator:
             raise ValueError(f'x, z: {x.size} distances but {z.size} elevations')
         if x.size == 0:
             return []
-        if not (math.isfinite(float(np.sum(x))) and math.isfinite(float(np.sum(z)))):
-            # (finite values whose sum overflows, 1e308 m, are refused too: the profile's arithmetic would)
+        if not profile_finite(x, z):
             raise ValueError('x, z: distances and elevations must be finite, and their sums')
         if np.any(np.diff(x) < 0) or (self._x_last is not None and x[0] < self._x_last):
             raise ValueError('x: the distance goes back; reset() to start a new profile')

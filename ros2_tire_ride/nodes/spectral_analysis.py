@@ -59,7 +59,7 @@ from ..cdr import HeaderLayout
 from ..model.analyzer import AnalyzerCounters, RideAnalyzer
 from ..model.integrator import MAX_SAMPLE_PERIOD_S, block_fault
 from ..model.parameters import ParameterError, check_road_band, hybrid_from_flat
-from ..model.roughness import RoughnessAccumulator, drive_starts
+from ..model.roughness import RoughnessAccumulator, drive_starts, profile_finite
 from ..model.statistics import SIGNAL_UNITS, SIGNALS, ride_prediction
 from ..topics import block_size, signals_of
 from .common import (
@@ -288,7 +288,7 @@ class SpectralAnalysisNode(Node):
         if not good.all():
             c.dropped_nonfinite += int(n - np.count_nonzero(good))
             x, z, idx = x[good], z[good], idx[good]
-        if x.size and not (math.isfinite(float(np.sum(x))) and math.isfinite(float(np.sum(z)))):
+        if x.size and not profile_finite(x, z):
             c.dropped_malformed += int(x.size)        # finite values whose arithmetic overflows (1e308 m)
             x = x[:0]
         if x.size:
