@@ -117,8 +117,11 @@ def test_outputs_equal_the_offline_integrator(harness, road):
     # 1.999 s of road: knots 0..3998 at 2 kHz in blocks of one output period (the first: the lone start knot)
     assert len(ref_blocks) == 400
     harness.wait_counter('samples', n)
-    assert harness.probe.spin_until(lambda: len(harness.states) >= 400 and len(harness.forces) >= len(ref_samples),
-                                    30.0), (len(harness.states), len(harness.forces))
+    # every stream asserted below is waited for: the three are published in turn, and on a loaded machine the
+    # last can still be on its way when the first two are in (CI on 5d77b4a: accels 124 short)
+    assert harness.probe.spin_until(lambda: len(harness.states) >= 400 and len(harness.forces) >= len(ref_samples)
+                                    and len(harness.accels) >= len(ref_samples), 30.0), \
+        (len(harness.states), len(harness.forces), len(harness.accels))
     harness.probe.spin_for(0.2)
     got = harness.states
     assert len(got) == 400
