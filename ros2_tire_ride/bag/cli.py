@@ -362,8 +362,8 @@ SIMULATE_DOC = ("Run the hybrid model over the road/profile of ROAD_BAG with the
 
 def _ros2_duration(text):
     v = float(text)
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f'{text} must be >= 0')
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f'{text} s: allowed a finite duration >= 0 s')
     return v
 
 

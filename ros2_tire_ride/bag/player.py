@@ -29,6 +29,7 @@ by its bag time; ``/clock`` follows those times (at least every 10 ms).
 """
 from __future__ import annotations
 
+import math
 import signal
 import struct
 import sys
@@ -38,7 +39,7 @@ from .errors import BagError
 from .reader import BagReader
 from .recorder import _Stop, message_class
 
-__all__ = ['run_play', 'parse_remaps']
+__all__ = ['run_play', 'parse_remaps', 'check_play_options']
 
 
 def parse_remaps(items) -> dict:
@@ -52,6 +53,36 @@ def parse_remaps(items) -> dict:
             raise BagError(None, f'--remap {item!r}: expected old:=new')
         out[old if old.startswith('/') else '/' + old] = new if new.startswith('/') else '/' + new
     return out
+
+
+#: the options that mirror a parameter of the road publisher's clock take its range (model/parameters.py)
+_AS_PARAMETER = (('--lockstep', 'lockstep', 'lockstep.consumers'),
+                 ('--lockstep-lead', 'lockstep_lead', 'lockstep.lead'),
+                 ('--lockstep-timeout', 'lockstep_timeout', 'lockstep.timeout'),
+                 ('--wait-for-subscribers', 'wait_for_subscribers', 'wait_for_subscribers'))
+MAX_CLOCK_HZ = 10000.0
+
+
+def check_play_options(opts) -> None:
+    """Refuse a play option outside its range (:class:`BagError` naming it), before anything is opened."""
+    from ..model.parameters import ParameterError, validate_value
+    for flag, attr, name in _AS_PARAMETER:
+        value = getattr(opts, attr, None)
+        if value is None:
+            continue
+        try:
+            validate_value(name, value)
+        except ParameterError as exc:
+            raise BagError(None, f'{flag}: {str(exc).split(": ", 1)[1].rstrip()} (the range of the parameter {name})') \
+                from None
+    lockstep = int(getattr(opts, 'lockstep', 0) or 0)
+    if lockstep and not opts.clock:
+        raise BagError(None, '--lockstep needs --clock: the player is then the clock its consumers follow')
+    if not (math.isfinite(opts.rate) and (opts.rate > 0 or (lockstep and opts.rate == 0))):
+        raise BagError(None, f'--rate {opts.rate:g}: allowed a finite factor > 0 (or 0 with --lockstep: as fast '
+                       'as the consumers allow)')
+    if opts.clock and not 0 < opts.clock <= MAX_CLOCK_HZ:
+        raise BagError(None, f'--clock {opts.clock:g} Hz: allowed (0, {MAX_CLOCK_HZ:g}] Hz (or no --clock)')
 
 
 def _qos(conn_qos):
@@ -74,12 +105,8 @@ def run_play(opts, ros_args) -> int:
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
+    check_play_options(opts)
     lockstep = int(getattr(opts, 'lockstep', 0) or 0)
-    if lockstep and not opts.clock:
-        raise BagError(None, '--lockstep needs --clock: the player is then the clock its consumers follow')
-    if not (opts.rate > 0 or (lockstep and opts.rate == 0)):
-        raise BagError(None, f'--rate {opts.rate:g}: allowed > 0 (or 0 with --lockstep: as fast as the '
-                       'consumers allow)')
     remaps = parse_remaps(opts.remap)
     stop = _Stop()
     bag = BagReader(opts.bag).open()

@@ -523,6 +523,38 @@ def test_missing_or_broken_metadata(tmp_path, good_bag):
     _fails(run_main('info', str(CONFIG)), 'ride.yaml', 'unrecognized storage file')
 
 
+@pytest.mark.parametrize('args, needles', [
+    (['--clock', '--lockstep', '1', '--lockstep-lead', '-1'],
+     ['--lockstep-lead', '-1.0', '(0.05, 60]', 'lockstep.lead']),
+    (['--clock', '--lockstep', '1', '--lockstep-lead', 'nan'], ['--lockstep-lead', 'nan', 'not finite']),
+    (['--clock', '--lockstep', '1', '--lockstep-timeout', '0'], ['--lockstep-timeout', '(0.5, 3600]']),
+    (['--clock', '--lockstep', '-3'], ['--lockstep', '-3', '[0, 10000]']),
+    (['--wait-for-subscribers', '-2'], ['--wait-for-subscribers', '-2', '[0, 10000]']),
+    (['--clock', '-5'], ['--clock -5 Hz', '(0, 10000]']),
+    (['--clock', 'nan'], ['--clock nan Hz', '(0, 10000]']),
+    (['-r', 'inf'], ['--rate inf', 'finite']),
+    (['-r', '0'], ['--rate 0', 'with --lockstep']),
+    (['--lockstep', '1'], ['--lockstep needs --clock']),
+])
+def test_play_refuses_options_out_of_range(good_bag, args, needles):
+    """Before anything is opened or published: a negative lead waited forever, a nan lead raised a traceback,
+    -3 consumers and a clock of -5 Hz were taken and shown as such, -r inf published the bag at once."""
+    from ros2_tire_ride.bag.cli import build_ride_bag_parser
+    from ros2_tire_ride.bag.player import check_play_options
+    opts = build_ride_bag_parser().parse_args(['play', str(good_bag), *args])
+    with pytest.raises(BagError) as err:
+        check_play_options(opts)
+    for n in needles:
+        assert n in str(err.value), (n, str(err.value))
+
+
+def test_play_refusal_from_the_console_script(good_bag):
+    _fails(run_cli('play', str(good_bag), '--clock', '--lockstep', '1', '--lockstep-lead', 'nan'),
+           'ride_bag play: error: --lockstep-lead', 'not finite')
+    r = run_cli('play', str(good_bag), '--delay', 'inf')              # argparse: usage and the error
+    assert r.returncode == 2 and 'finite duration' in r.stderr and 'Traceback' not in r.stderr, r.stderr
+
+
 def test_unknown_type_and_wrong_topics(tmp_path, good_bag):
     data = [(k, b'\x00\x01\x00\x00' + bytes(12)) for k in range(5)]
     bag = _humble_sqlite_bag(tmp_path / 'unknown', [('/ride/state', 'foo_msgs/msg/Bar', data)])
