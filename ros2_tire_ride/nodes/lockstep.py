@@ -47,8 +47,10 @@ __all__ = ['LOCKSTEP_TOPIC', 'LOCKSTEP_QOS', 'REPORT_STEP_S', 'ConsumerBook', 'L
 LOCKSTEP_TOPIC = '/lockstep'
 LOCKSTEP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
-#: a consumer reports RUNNING progress each time it moved by this much simulated time (s)
-REPORT_STEP_S = 0.02
+#: a consumer reports RUNNING progress each time it moved by this much simulated time (s): below the smallest
+#: lead (lockstep.lead > 0.05 s), so a source never waits for a heartbeat, and every other 20 ms road block of
+#: the suite (each report costs a consumer more than a ride/state block: 0.02 s took 13 % of the hybrid node)
+REPORT_STEP_S = 0.04
 JOIN_PERIOD_S = 0.2
 #: the start gate holds until every consumer has been ready this long (wall s): a consumer re-checks its
 #: matches at each heartbeat, and a publisher that learns of a late reader only then says WAITING; so a
