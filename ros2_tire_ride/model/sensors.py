@@ -578,7 +578,30 @@ class SensorStream:
                 self._taps.append(None)
                 self._noise.append(None)
         self._hist = max((t.size for t in self._taps if t is not None), default=1)   # knots the filters read
+        self._plan = [self._channel_plan(j) for j in range(len(self.channels))]
+        # normal draws per reading, in the order _read takes them (the first reading has no bias step)
+        self._draws = [sum(p[-1][k] for p in self._plan) for k in (0, 1)]
         self._reset_run()
+
+    def _channel_plan(self, j: int) -> tuple:
+        """The constants of channel ``j``'s reading as Python floats (a reading is a few dozen flops: numpy
+        calls on 2-vectors cost more than the arithmetic), and its normal draws (first reading, later ones)."""
+        ch, taps = self.channels[j], self._taps[j]
+        nz = ch.noise
+        white = nz.density * math.sqrt(self.rate / 2.0) if taps is None and nz.density else 0.0
+        noise = None
+        if taps is not None and self._noise[j][1] is not None:
+            Phi, L, c, L_inf = self._noise[j]
+            noise = tuple(float(x) for x in (*Phi.ravel(), *L.ravel(), *c, *L_inf.ravel()))
+        if nz.bias_rw > 0:
+            bias = (1.0, nz.bias_rw * math.sqrt(1.0 / self.rate)) if nz.bias_tau is None else \
+                (math.exp(-1.0 / (self.rate * nz.bias_tau)),
+                 nz.bias_stationary_std() * math.sqrt(1 - math.exp(-1.0 / (self.rate * nz.bias_tau)) ** 2))
+        else:
+            bias = None
+        n_noise = (1 if white else 0) + (2 if noise is not None else 0) + (1 if nz.sample_sigma > 0 else 0)
+        return (taps, white, noise, bias, float(ch.offset), float(nz.sample_sigma), float(nz.lsb),
+                (n_noise, n_noise + (1 if bias is not None else 0)))
 
     def _reset_run(self):
         self._buf = None           # knots kept for the filters (rows 0 .. _len-1), the first at self._buf_t0
@@ -598,17 +621,18 @@ class SensorStream:
     _names_seen = None
 
     def _append(self, cols: np.ndarray) -> None:
-        """Knots onto the filters' buffer (rows; kept at least the filters' memory back: when it is full, the
-        newest rows move to its front)."""
+        """Knots onto the filters' buffer (a row per channel, a column per knot, so that a filter reads one
+        contiguous run; kept at least the filters' memory back: when it is full, the newest knots move to its
+        front)."""
         n = cols.shape[0]
-        if self._len + n > self._buf.shape[0]:
+        if self._len + n > self._buf.shape[1]:
             keep = min(self._len, self._hist + self.delay + 1)
             cut = self._len - keep
-            buf = self._buf if keep + n <= self._buf.shape[0] else np.empty((keep + n + 4096, cols.shape[1]))
-            buf[:keep] = self._buf[cut:self._len]                   # (numpy copies an overlap safely)
+            buf = self._buf if keep + n <= self._buf.shape[1] else np.empty((cols.shape[1], keep + n + 4096))
+            buf[:, :keep] = self._buf[:, cut:self._len]             # (numpy copies an overlap safely)
             self._buf, self._len = buf, keep
             self._buf_t0 += cut * self.h_ns
-        self._buf[self._len:self._len + n] = cols
+        self._buf[:, self._len:self._len + n] = cols.T
         self._len += n
 
     def push(self, t0_ns: int, y: np.ndarray, names: Sequence[str]) -> list:
@@ -617,8 +641,8 @@ class SensorStream:
             self._reset_run()
         if self._buf is None:
             pad = self._hist
-            self._buf = np.empty((pad + 4096 + cols.shape[0], cols.shape[1]))
-            self._buf[:pad] = cols[:1]                              # at rest on the first knot
+            self._buf = np.empty((cols.shape[1], pad + 4096 + cols.shape[0]))
+            self._buf[:, :pad] = cols[0][:, None]                   # at rest on the first knot
             self._len = pad
             self._buf_t0 = t0_ns - pad * self.h_ns
             self._started = t0_ns
@@ -636,37 +660,44 @@ class SensorStream:
         return out
 
     def _read(self, t_ns: int) -> np.ndarray:
-        i = (t_ns - self._buf_t0) // self.h_ns            # row of the knot at t
+        """The reading at ``t_ns``: per channel the filtered truth, its filtered noise (the 2-state
+        discretization), the bias step, the white noise per sample and the quantization, the normal draws
+        in that order (:attr:`_draws` of them, in one call)."""
+        i = (t_ns - self._buf_t0) // self.h_ns            # column of the knot at t
         vals = np.empty(len(self.channels))
         first = self._first_reading
         self._first_reading = False
-        for j, ch in enumerate(self.channels):
-            nz, taps = ch.noise, self._taps[j]
+        draws = self.rng.standard_normal(self._draws[0 if first else 1]).tolist()
+        d = 0
+        for j, (taps, white, noise, bias, offset, sample_sigma, lsb, _) in enumerate(self._plan):
             if taps is None:
-                sig = self._buf[i, j] + (self.rng.standard_normal() * nz.density * math.sqrt(self.rate / 2.0)
-                                         if nz.density else 0.0)
+                sig = float(self._buf[j, i])
+                if white:
+                    sig += draws[d] * white
+                    d += 1
             else:
-                seg = self._buf[i + self.delay + 1 - taps.size:i + self.delay + 1, j]
-                sig = float(seg @ taps)
-                Phi, L, c, L_inf = self._noise[j]
-                if L is not None:
-                    if self._xn[j] is None:
-                        self._xn[j] = L_inf @ self.rng.standard_normal(2)
+                sig = float(self._buf[j, i + self.delay + 1 - taps.size:i + self.delay + 1] @ taps)
+                if noise is not None:
+                    p00, p01, p10, p11, l00, l01, l10, l11, c0, c1, i00, i01, i10, i11 = noise
+                    e0, e1 = draws[d], draws[d + 1]
+                    d += 2
+                    xn = self._xn[j]
+                    if xn is None:
+                        x0, x1 = i00 * e0 + i01 * e1, i10 * e0 + i11 * e1
                     else:
-                        self._xn[j] = Phi @ self._xn[j] + L @ self.rng.standard_normal(2)
-                    sig += float(c @ self._xn[j])
-            if nz.bias_rw > 0 and not first:
-                if nz.bias_tau is None:
-                    self._bias[j] += nz.bias_rw * math.sqrt(1.0 / self.rate) * self.rng.standard_normal()
-                else:
-                    phi = math.exp(-1.0 / (self.rate * nz.bias_tau))
-                    self._bias[j] = phi * self._bias[j] + nz.bias_stationary_std() * math.sqrt(1 - phi * phi) \
-                        * self.rng.standard_normal()
-            m = sig + ch.offset + self._bias[j]
-            if nz.sample_sigma > 0:
-                m += nz.sample_sigma * self.rng.standard_normal()
-            if nz.lsb > 0:
-                m = nz.lsb * round(m / nz.lsb)
+                        x0 = p00 * xn[0] + p01 * xn[1] + (l00 * e0 + l01 * e1)
+                        x1 = p10 * xn[0] + p11 * xn[1] + (l10 * e0 + l11 * e1)
+                    self._xn[j] = (x0, x1)
+                    sig += c0 * x0 + c1 * x1
+            if bias is not None and not first:
+                self._bias[j] = bias[0] * self._bias[j] + bias[1] * draws[d]
+                d += 1
+            m = sig + offset + self._bias[j]
+            if sample_sigma > 0:
+                m += sample_sigma * draws[d]
+                d += 1
+            if lsb > 0:
+                m = lsb * round(m / lsb)
             vals[j] = m
         return vals
 
