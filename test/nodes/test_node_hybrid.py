@@ -47,7 +47,8 @@ def block(k0, z, zd, speed=SPEED, t_ns=None, n=BLOCK, seq=None):
 
 
 class Harness:
-    def __init__(self, *ros_args):
+    def __init__(self, *ros_args, streams=()):
+        """``streams``: more (type, topic, list) to take, subscribed before /diagnostics like the outputs."""
         self.proc = NodeProcess('hybrid_model_node', *ros_args)
         self.probe = Probe('hybrid_probe')
         n = self.probe.node
@@ -56,6 +57,11 @@ class Harness:
         n.create_subscription(RideState, STATE_TOPIC, self.states.append, STREAM_QOS)
         n.create_subscription(WrenchStamped, FORCE_TOPIC, self.forces.append, STREAM_QOS)
         n.create_subscription(AccelStamped, ACCEL_TOPIC, self.accels.append, STREAM_QOS)
+        for cls, topic, into in streams:
+            n.create_subscription(cls, topic, into.append, STREAM_QOS)
+        # the readers above are announced before this one: once the node's diagnostics reach us, it has
+        # matched them too (discovery announces a participant's endpoints in order), so nothing it
+        # publishes after that is lost to matching
         n.create_subscription(DiagnosticArray, '/diagnostics', self.diags.append, 10)
         n.create_subscription(LockstepProgress, LOCKSTEP_TOPIC, self.progress.append, LOCKSTEP_QOS)
         # the node spins once its diagnostics arrive (its subscription then takes what we send)
@@ -71,6 +77,14 @@ class Harness:
                 if 'road input' in st.name:
                     return {kv.key: kv.value for kv in st.values}
         return {}
+
+    def wait_states(self, timeout=30.0):
+        """Every ride/state block the node counted (``blocks``: final once all the input is counted, as the
+        diagnostics come after the blocks they count; the blocks themselves travel on their own topic)."""
+        n = int(self.counters()['blocks'])
+        assert self.probe.spin_until(lambda: len(self.states) >= n, timeout), (len(self.states), n)
+        self.probe.spin_for(0.2)
+        assert len(self.states) == n
 
     def level(self):
         for arr in reversed(self.diags):
@@ -167,6 +181,8 @@ def test_bad_input_counted_and_survived(harness, road):
     for k0 in range(0, 300, BLOCK):
         harness.send(k0, z, zd, seq=1500 + k0)
     harness.wait_counter('resets', 1)
+    harness.wait_counter('messages', 361)                             # every block sent is counted
+    harness.wait_states()
     assert harness.proc.alive() and harness.level() == DiagnosticStatus.WARN
     vals = np.concatenate([s.t_z for s in harness.states])
     assert np.all(np.isfinite(vals)) and len(harness.states) > 150
@@ -181,6 +197,7 @@ def test_lost_blocks_counted_from_the_sequence(harness, road):
     c = harness.counters()
     assert c['lost'] == '15' and c['gaps'] == '1' and int(c['bridged']) == 32
     assert harness.level() == DiagnosticStatus.WARN
+    harness.wait_states()
     bridged = sum(s.bridged for s in harness.states)
     assert bridged == 32
 
@@ -276,13 +293,10 @@ def test_simulated_sensors_are_the_sensor_model_on_the_integrated_ride(ros, road
     from ros2_tire_ride.model.modal import DEFAULT_OUTPUTS
     from ros2_tire_ride.model.sensors import G0, SensorStream, noise_from_values
     from ros2_tire_ride.nodes.common import HUB_IMU_TOPIC, IMU_TOPIC, TRAVEL_TOPIC
-    h = Harness('-p', 'sensors.hub:=true', '-p', 'sensors.travel:=true', '-p', 'sensors.seed:=11')
     got = {'body': [], 'hub': [], 'travel': []}
-    n_ = h.probe.node
-    subs = [n_.create_subscription(Imu, IMU_TOPIC, got['body'].append, STREAM_QOS),
-            n_.create_subscription(Imu, HUB_IMU_TOPIC, got['hub'].append, STREAM_QOS),
-            n_.create_subscription(JointState, TRAVEL_TOPIC, got['travel'].append, STREAM_QOS)]
-    assert h.probe.spin_until(lambda: all(s.get_publisher_count() for s in subs), 30.0)
+    h = Harness('-p', 'sensors.hub:=true', '-p', 'sensors.travel:=true', '-p', 'sensors.seed:=11',
+                streams=[(Imu, IMU_TOPIC, got['body']), (Imu, HUB_IMU_TOPIC, got['hub']),
+                         (JointState, TRAVEL_TOPIC, got['travel'])])
     z, zd = road
     n = 2000
     for k0 in range(0, n, BLOCK):

@@ -401,10 +401,22 @@ def test_live_suite_estimates_the_whole_drive(ros, values, tmp_path):
     hybrid = NodeProcess('hybrid_model_node', '-p', 'use_sim_time:=true', log_dir=tmp_path)
     obs = NodeProcess('ride_observer_node', '-p', 'use_sim_time:=true', log_dir=tmp_path)
     probe = Probe('observer_live_probe')
-    est, imu, states = [], [], []
+    est, imu, states, diags = [], [], [], []
     subs = [probe.node.create_subscription(RideEstimate, ESTIMATE_TOPIC, est.append, STREAM_QOS),
             probe.node.create_subscription(Imu, IMU_TOPIC, imu.append, STREAM_QOS),
             probe.node.create_subscription(RideState, STATE_TOPIC, states.append, STREAM_QOS)]
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 100)
+
+    def last_reading():
+        """The hybrid node's newest sensor instant once it has integrated the whole drive, else None."""
+        for arr in reversed(diags):
+            for st in arr.status:
+                if st.name.endswith(': road input'):
+                    kv = {x.key: x.value for x in st.values}
+                    if int(kv.get('last_stamp_ns', 0)) >= round(end * 1e9) and 'last_reading_ns' in kv:
+                        return int(kv['last_reading_ns'])
+                    return None
+        return None
 
     def taken():
         """Progress of the probe: the knots taken; the readings (and estimates) of an instant come some ms
@@ -425,8 +437,12 @@ def test_live_suite_estimates_the_whole_drive(ros, values, tmp_path):
     try:
         assert probe.spin_until(lambda: mark() or f'drive ended at {end:.3f} s' in road.output(), 300.0), \
             (len(est), road.output()[-2000:], obs.output()[-2000:])
-        assert probe.spin_until(lambda: imu and est and stamp(est[-1]) == stamp(imu[-1]) - L * P, 30.0), \
-            (len(est), len(imu))
+        # the drive's end only says every consumer is within the lead of it: wait for the hybrid node's last
+        # reading (its diagnostics, after the whole road) and its estimate, then the short spin finds extras
+        assert probe.spin_until(lambda: last_reading() is not None, 30.0), diags[-1:] if diags else None
+        r_ns = last_reading()
+        assert probe.spin_until(lambda: imu and est and stamp(imu[-1]) == r_ns and stamp(est[-1]) == r_ns - L * P,
+                                30.0), (len(est), len(imu), r_ns)
         t_b, cpu_b, wall_b = stamp(est[-1]), _cpu_s(obs.proc.pid), time.monotonic()
         probe.spin_for(0.3)
         # every reading the hybrid node published, on the 5 ms grid from the clock's start; an estimate for

@@ -191,8 +191,12 @@ def test_the_clock_waits_for_its_consumer_and_keeps_the_lead(ros):
             fake.report(LockstepProgress.RUNNING, done)
             assert probe.spin_until(lambda: fake.last_ns() >= done + 80_000_000, 20.0)
             assert fake.last_ns() <= done + 100_000_000
+        # /clock never ahead of the road: each block goes out before the clock reaching it, on another topic,
+        # so the road up to the last clock must come (it may arrive after the clock); nor past the lead
         c = fake.clock[-1].clock
-        assert c.sec * 10**9 + c.nanosec <= fake.last_ns()          # /clock never ahead of the road
+        c_ns = c.sec * 10**9 + c.nanosec
+        assert c_ns <= done + 100_000_000
+        assert probe.spin_until(lambda: fake.last_ns() >= c_ns, 20.0), (c_ns, fake.last_ns())
         seq = [m.sequence for m in fake.road]
         assert seq == sorted(seq) and all(b - a == len(m.elevation) for a, b, m in zip(seq, seq[1:], fake.road))
         # a consumer that leaves is not waited for: the drive runs on

@@ -96,8 +96,11 @@ def test_mean_squares_of_sines_reports_at_stream_instants_and_comfort(node):
     y = sines(12_000)                                     # 6 s of stream, 3 windows
     send(probe, pub, got, y)
     # one report per 0.2 s of stream from 2.0 to 7.8 s (7.995 s is the last sample): 30, whatever the timing
-    assert probe.spin_until(lambda: len(got['stats']) >= 30 and len(got['spectra']) >= 6 * 11, 60.0), \
-        (len(got['stats']), proc.output())
+    # ride/comfort too (published after each report, on its own topic; keep-last 10: waited for by its last
+    # stamp): the wait covers every stream asserted below, the short spin after it only catches extras
+    last = T0 + 29 * 200_000_000
+    assert probe.spin_until(lambda: len(got['stats']) >= 30 and len(got['spectra']) >= 6 * 11 and got['comfort']
+                            and stamp(got['comfort'][-1]) == last, 60.0), (len(got['stats']), proc.output())
     probe.spin_for(0.3)
     assert [stamp(s) for s in got['stats']] == [T0 + k * 200_000_000 for k in range(30)]
     s = got['stats'][-1]
