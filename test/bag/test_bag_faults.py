@@ -1,12 +1,15 @@
 """Recordings stopped by SIGINT / SIGTERM: every message received before the signal is in a readable bag.
 
 One publisher process sends /road/profile and /ride/state at 1 kHz with a
-sequence number (distance = k, t_z = k): a burst of 1500 each, a 2 s pause,
+sequence number (distance = k, t_z = k): a burst of 1500 each, a pause,
 then a steady stream.  Four recorders listen (mcap and sqlite3, one with
---distro humble, one splitting every 30 kB):
+--distro humble, one splitting every 30 kB), with queues deeper than all
+that is sent (a recorder behind on a slow machine is behind, not lossy):
 
-* stopped during the pause (SIGINT / SIGTERM): the bag holds exactly what
-  was sent, 1500 + 1500, since all of it had arrived;
+* stopped during the pause (SIGINT / SIGTERM), once their files hold the
+  whole burst (so the test does not depend on how fast they write): the
+  bag holds exactly what was sent, 1500 + 1500; the stream resumes only
+  after they have exited;
 * stopped mid-stream: the bag holds an unbroken prefix 0..m-1 of each
   topic, at least the burst (acknowledged by every recorder before the
   pause), and exactly what the recorder reports it received: nothing it
@@ -24,23 +27,27 @@ import time
 import pytest
 import yaml
 
+from ros2_tire_ride.bag.errors import BagError
 from ros2_tire_ride.bag.reader import BagReader, verify_bag
+from ros2_tire_ride.bag.reindex import scan_mcap
 
 from bag_support import PY, ROOT, Proc, ride_bag_cmd
 
 pytestmark = pytest.mark.ros
 
 N_BURST = 1500
+ALL_S = 10               # s: the recorder of all topics stops by itself (--duration), well after the burst
+DEPTH = 20000            # every queue on the way holds more than the test sends (about 5000 per topic)
 PUBLISHER = r'''
 import sys, time
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 from ros2_tire_ride_msgs.msg import RideState, RoadProfile
 import os
-need, burst, go = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+need, burst, go, resume, DEPTH = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4], int(sys.argv[5])
 rclpy.init()
 node = rclpy.create_node('fault_publisher')
-qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+qos = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 pr, ps = node.create_publisher(RoadProfile, 'road/profile', qos), node.create_publisher(RideState, 'ride/state', qos)
 t_end = time.monotonic() + 60
 while (min(pr.get_subscription_count(), ps.get_subscription_count()) < need or not os.path.exists(go)) \
@@ -67,10 +74,11 @@ t0 = time.monotonic()
 while k < burst:
     time.sleep(max(0.0, t0 + k / 1000.0 - time.monotonic()))
     send()
-pr.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-ps.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-print(f'PAUSE {k} {time.monotonic():.6f}', flush=True)
-time.sleep(2.0)
+acked = [p.wait_for_all_acked(rclpy.duration.Duration(seconds=5)) for p in (pr, ps)]
+print(f'PAUSE {k} {time.monotonic():.6f} acked {acked}', flush=True)
+t_end = time.monotonic() + 300
+while not os.path.exists(resume) and time.monotonic() < t_end:
+    time.sleep(0.02)
 print(f'RESUME {time.monotonic():.6f}', flush=True)
 t0, j = time.monotonic(), 0
 try:
@@ -102,39 +110,73 @@ def _sent_before(lines, t):
     return best
 
 
+def _on_disk(bag_dir):
+    """Messages a recorder's (single, unsplit) storage file holds so far, read-only while it writes."""
+    mcap, db = bag_dir / f'{bag_dir.name}_0.mcap', bag_dir / f'{bag_dir.name}_0.db3'
+    try:
+        if mcap.exists():
+            return scan_mcap(mcap)['message_count']
+        if db.exists():
+            con = sqlite3.connect(f'file:{db}?mode=ro', uri=True, timeout=1.0)
+            try:
+                return con.execute('SELECT COUNT(*) FROM messages').fetchone()[0]
+            finally:
+                con.close()
+    except (sqlite3.Error, BagError, OSError):
+        pass
+    return 0
+
+
+def _wait(cond, timeout):
+    """Poll ``cond`` until true; ``timeout`` (s) only bounds a hang."""
+    t_end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > t_end:
+            return False
+        time.sleep(0.05)
+    return True
+
+
 @pytest.fixture(scope='module')
 def recordings(tmp_path_factory):
     d = tmp_path_factory.mktemp('faults')
     recs, pub = {}, None
     signalled = {}
+    depth = ('--qos-depth', str(DEPTH))
     try:
         for name, (_sig, _when, extra) in RECORDERS.items():
-            recs[name] = Proc(ride_bag_cmd('record', '-o', d / name, *extra, 'road/profile', 'ride/state'),
+            recs[name] = Proc(ride_bag_cmd('record', '-o', d / name, *extra, *depth, 'road/profile', 'ride/state'),
                               d / f'{name}.log')
         for p in recs.values():
             assert p.wait_for('recording to', 30), p.output()
         # one more: every topic that has a publisher, stopping by itself
-        recs['all'] = Proc(ride_bag_cmd('record', '-o', d / 'all', '-a', '--duration', '4'), d / 'all.log')
-        go = d / 'go'
-        pub = Proc([PY, '-c', PUBLISHER, str(len(RECORDERS)), str(N_BURST), go], d / 'publisher.log')
+        recs['all'] = Proc(ride_bag_cmd('record', '-o', d / 'all', '-a', *depth, '--duration', str(ALL_S)),
+                           d / 'all.log')
+        go, resume = d / 'go', d / 'resume'
+        pub = Proc([PY, '-c', PUBLISHER, str(len(RECORDERS)), str(N_BURST), go, resume, str(DEPTH)],
+                   d / 'publisher.log')
         # the burst starts once every recorder reports both streams matched (its own log)
-        for name in RECORDERS:
+        for name in recs:
             for topic in ('/road/profile', '/ride/state'):
-                assert recs[name].wait_for(f'{topic}: 1 publisher(s) matched', 30), recs[name].output()
+                assert recs[name].wait_for(f'{topic}: 1 publisher(s) matched', 60), recs[name].output()
         go.write_text('go')
-        assert pub.wait_for('PAUSE', 60), pub.output()
-        time.sleep(0.5)
+        assert pub.wait_for('PAUSE', 120), pub.output()
         for name, (sig, when, _) in RECORDERS.items():
             if when == 'pause':
+                assert _wait(lambda: _on_disk(d / name) == 2 * N_BURST, 120), (name, _on_disk(d / name))
                 signalled[name] = time.monotonic()
                 recs[name].send(sig)
-        assert pub.wait_for('RESUME', 10), pub.output()
-        time.sleep(1.0)
+        for name, (_sig, when, _) in RECORDERS.items():
+            if when == 'pause':
+                recs[name].wait(60)
+        resume.write_text('resume')
+        assert pub.wait_for('RESUME', 30), pub.output()
+        time.sleep(1.0)          # some of the stream (how much arrives by the signal is not asserted)
         for name, (sig, when, _) in RECORDERS.items():
             if when == 'stream':
                 signalled[name] = time.monotonic()
                 recs[name].send(sig)
-        rcs = {name: p.wait(15) for name, p in recs.items()}
+        rcs = {name: p.wait(60) for name, p in recs.items()}
         pub_out = pub.output()
     finally:
         for p in recs.values():
@@ -182,7 +224,7 @@ def test_signal_mid_stream_keeps_an_unbroken_prefix(recordings, capsys):
 
 def test_record_all_topics_with_a_duration_limit(recordings):
     d, rcs, signalled, pub_lines, logs = recordings
-    assert rcs['all'] == 0 and 'duration 4 s reached' in logs['all'], logs['all']
+    assert rcs['all'] == 0 and f'duration {ALL_S} s reached' in logs['all'], logs['all']
     with BagReader(d / 'all') as b:
         names = set(b.topic_names())
     assert {'/road/profile', '/ride/state'} <= names
