@@ -72,11 +72,14 @@ def live(tmp_path_factory):
         procs['road'] = Proc(node_cmd('road_profile_publisher', '-p', 'publish_clock:=true', '-p', 'clock_rate:=0.0',
                                       '-p', 'lockstep.consumers:=3', '-p', f'end_time:={SIM_END}'), d / 'road.log')
         assert procs['road'].wait_for(f'drive ended at {SIM_END:.3f} s', 600), _outputs(procs)
-        rcs = _stop_all({k: procs.pop(k) for k in ('road', 'hybrid', 'spectral')})
-        assert rcs == {'road': 0, 'hybrid': 0, 'spectral': 0}
+        # the recorder first, while the nodes still run: every consumer has taken the whole drive, so
+        # everything is published, but not all of it received by the recorder yet; it drains what is on
+        # the way, which a writer that had exited would take with it (launcher.Suite.stop does the same)
         rec = procs.pop('rec')
         assert rec.stop(timeout=60.0) == 0, rec.output()
         assert 'messages in' in rec.output()
+        rcs = _stop_all({k: procs.pop(k) for k in ('road', 'hybrid', 'spectral')})
+        assert rcs == {'road': 0, 'hybrid': 0, 'spectral': 0}
     finally:
         _stop_all(procs)
     return bag
@@ -104,10 +107,10 @@ def replay(tmp_path_factory, live):
         procs['play'] = player
         assert player.wait(600) == 0, _outputs(procs)
         procs.pop('play').stop()
+        rec = procs.pop('rec')                     # first, as above
+        assert rec.stop(timeout=60.0) == 0, rec.output()
         rcs = _stop_all({k: procs.pop(k) for k in ('hybrid', 'whatif')})
         assert rcs == {'hybrid': 0, 'whatif': 0}
-        rec = procs.pop('rec')
-        assert rec.stop(timeout=60.0) == 0, rec.output()
     finally:
         _stop_all(procs)
     return out, player.output()
