@@ -105,16 +105,28 @@ def test_events_and_profile_through_parameters(road_node, tmp_path):
     assert not r.successful and 'road.events' in r.reason
     r = set_parameter(probe, client, 'road.profile_csv', str(tmp_path / 'missing.csv'))
     assert not r.successful and 'missing.csv' in r.reason
-    spec = 'bump@40:0.05:2.0,pothole@60:-0.04:1.0'
-    assert set_parameter(probe, client, 'road.events', spec).successful
-    n0 = len(msgs)
-    assert probe.spin_until(lambda: len(msgs) > n0 + 100, 20.0)
+    from rclpy.parameter import Parameter
+    # events ahead of the drive (60 m: 3 s at this speed, for the change to take), with a marker speed in
+    # one atomic set: the blocks at that speed are those built after the change (how many old blocks are
+    # still on their way when the reply comes depends on the machine)
+    d = msgs[-1].distance[-1]
+    bump, pothole = d + 60.0, d + 75.0
+    spec = f'bump@{bump:.3f}:0.05:2.0,pothole@{pothole:.3f}:-0.04:1.0'
+    marker = 19.3
+    fut = client.set_parameters_atomically([Parameter('road.events', value=spec), Parameter('speed', value=marker)])
+    res = probe.wait_future(fut).result
+    assert res.successful, res.reason
+    assert probe.spin_until(lambda: msgs[-1].speed == marker and msgs[-1].distance[-1] > pothole + 2.0, 30.0)
     values = load_parameter_file(CONFIG)
+    plain = road_from_values(values)
     values['road.events'] = spec
     road = road_from_values(values)
-    m = msgs[n0 + 20:]                       # after the change reached the publisher
+    m = [k for k in msgs if k.speed == marker]
     x = np.concatenate([k.distance for k in m])
-    np.testing.assert_allclose(np.concatenate([k.elevation for k in m]), road.evaluate(x)[0], rtol=0, atol=1e-15)
+    z = np.concatenate([k.elevation for k in m])
+    assert x[0] < bump and x[-1] > pothole + 1.0, (x[0], x[-1], bump)     # both events in what is compared
+    np.testing.assert_allclose(z, road.evaluate(x)[0], rtol=0, atol=1e-15)
+    assert np.abs(z - plain.evaluate(x)[0]).max() > 0.03                 # which the plain road is not
 
 
 def test_pacer_deadlines_and_grid_origin():
@@ -155,10 +167,11 @@ class FakeConsumer:
         m.stamp.sec, m.stamp.nanosec = divmod(int(t_ns), 1_000_000_000)
         self.pub.publish(m)
 
-    def join(self, timeout=30.0):
-        """Say JOINING (again and again, as the real reporter's heartbeat does) until the road comes."""
+    def join(self, timeout=30.0, state=LockstepProgress.JOINING, t_ns=0):
+        """Say JOINING (or RUNNING at ``t_ns``: joined too) again and again, as the real reporter's heartbeat
+        does, until the road comes."""
         assert self.probe.spin_until(lambda: self.pub.get_subscription_count() > 0, timeout)
-        assert self.probe.spin_until(lambda: self.report(LockstepProgress.JOINING) or self.road, timeout)
+        assert self.probe.spin_until(lambda: self.report(state, t_ns) or self.road, timeout)
 
     def last_ns(self):
         return max((stamp(m) + round((len(m.elevation) - 1) * m.sample_period * 1e9) for m in self.road), default=0)
@@ -213,9 +226,10 @@ def test_a_stalled_consumer_is_left_behind_after_the_timeout(ros):
     fake = FakeConsumer(probe, '/stuck_node')
     try:
         assert probe.spin_until(lambda: probe.node.count_publishers(ROAD_TOPIC) > 0, 30.0), proc.output()
-        fake.join()
-        fake.report(LockstepProgress.RUNNING, 1_020_000_000)
         t0 = time.monotonic()
+        # joined as having processed up to 1.02 s (a report after the first block would race the 1 s
+        # timeout, which runs from the clock's start, with the test's own reaction time)
+        fake.join(state=LockstepProgress.RUNNING, t_ns=1_020_000_000)
         # it never reports again: after lockstep.timeout the clock goes on without it, to end_time
         assert probe.spin_until(lambda: fake.last_ns() == 3_000_000_000, 30.0), (fake.last_ns(), proc.output())
         assert time.monotonic() - t0 >= 1.0
