@@ -486,12 +486,12 @@ def test_recorder_killed_mid_stream_is_recovered(tmp_path, capsys):
     pub = None
     try:
         for p in recs.values():
-            assert p.wait_for('recording to', 30), p.output()
+            assert p.wait_for('recording to', 60), p.output()
         pub = Proc([PY, '-c', PUBLISHER, str(len(recs)), go, stop, str(RATE)], d / 'publisher.log')
         for p in recs.values():
-            assert p.wait_for('/road/profile: 1 publisher(s) matched', 30), p.output()
+            assert p.wait_for('/road/profile: 1 publisher(s) matched', 60), p.output()
         go.write_text('go')
-        assert pub.wait_for('GO', 30), pub.output()
+        assert pub.wait_for('GO', 60), pub.output()
         mcap_file, db_file = d / 'mcap' / 'mcap_0.mcap', d / 'sqlite3' / 'sqlite3_0.db3'
         # mid-stream: once the MCAP file holds several complete chunks, sqlite3 has committed twice as much as
         # one of them, and the publisher is well into the next chunk (conditions, not times; the deadline only

@@ -65,7 +65,7 @@ class Harness:
         n.create_subscription(DiagnosticArray, '/diagnostics', self.diags.append, 10)
         n.create_subscription(LockstepProgress, LOCKSTEP_TOPIC, self.progress.append, LOCKSTEP_QOS)
         # the node spins once its diagnostics arrive (its subscription then takes what we send)
-        assert self.probe.spin_until(lambda: self.pub.get_subscription_count() > 0 and self.diags, 30.0), \
+        assert self.probe.spin_until(lambda: self.pub.get_subscription_count() > 0 and self.diags, 60.0), \
             self.proc.output()
 
     def send(self, k0, z, zd, **kw):

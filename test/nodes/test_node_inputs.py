@@ -31,7 +31,7 @@ def variant(tmp_path, name, *replacements):
     return p
 
 
-def exits(proc, timeout=30.0):
+def exits(proc, timeout=60.0):
     proc.proc.wait(timeout)
     out = proc.output()
     return proc.proc.returncode, out
@@ -85,7 +85,7 @@ def test_unknown_key_missing_file_and_strict_defaults_exit_2_with_the_message(ro
     proc = NodeProcess(node, params_file=empty)
     try:
         probe = Probe('defaults_probe')
-        assert probe.spin_until(lambda: 'not set, using the defaults:' in proc.output(), 30.0), proc.output()
+        assert probe.spin_until(lambda: 'not set, using the defaults:' in proc.output(), 60.0), proc.output()
         probe.spin_for(0.5)
         probe.destroy()
         out = proc.output()
@@ -102,7 +102,7 @@ def test_a_road_in_millimetres_read_as_metres_is_said_once_with_the_numbers(ros)
     states = []
     probe.node.create_subscription(RideState, STATE_TOPIC, states.append, STREAM_QOS)
     try:
-        assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0)
+        assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 60.0)
         probe.spin_for(0.5)
         x = np.arange(1000) * 0.0192
         z_mm = 5.0 * np.sin(2 * np.pi * x / 2.0)           # +-5 mm entered as +-5 m

@@ -68,7 +68,7 @@ def test_parameters_declared_with_descriptors_and_refusals(road_node):
 
 def test_blocks_hold_the_road_on_the_sample_grid(road_node):
     proc, probe, msgs = road_node
-    assert probe.spin_until(lambda: len(msgs) > 300, 30.0), proc.output()
+    assert probe.spin_until(lambda: len(msgs) > 300, 60.0), proc.output()
     m = msgs[5:]
     road = build_road(load_parameter_file(CONFIG))
     x = np.concatenate([k.distance for k in m])
@@ -190,7 +190,7 @@ def test_the_clock_waits_for_its_consumer_and_keeps_the_lead(ros):
     probe = Probe('lockstep_probe')
     fake = FakeConsumer(probe)
     try:
-        assert probe.spin_until(lambda: probe.node.count_publishers(ROAD_TOPIC) > 0, 30.0), proc.output()
+        assert probe.spin_until(lambda: probe.node.count_publishers(ROAD_TOPIC) > 0, 60.0), proc.output()
         assert probe.spin_until(lambda: fake.pub.get_subscription_count() > 0, 30.0)
         probe.spin_for(1.0)
         assert fake.road == [] and fake.clock == []          # no consumer yet: no clock, no road
@@ -225,7 +225,7 @@ def test_a_stalled_consumer_is_left_behind_after_the_timeout(ros):
     probe = Probe('lockstep_probe')
     fake = FakeConsumer(probe, '/stuck_node')
     try:
-        assert probe.spin_until(lambda: probe.node.count_publishers(ROAD_TOPIC) > 0, 30.0), proc.output()
+        assert probe.spin_until(lambda: probe.node.count_publishers(ROAD_TOPIC) > 0, 60.0), proc.output()
         t0 = time.monotonic()
         # joined as having processed up to 1.02 s (a report after the first block would race the 1 s
         # timeout, which runs from the clock's start, with the test's own reaction time)

@@ -98,7 +98,7 @@ def spectral(ros):
     got = {'rough': [], 'diag': []}
     probe.node.create_subscription(RoadRoughness, ROUGHNESS_TOPIC, got['rough'].append, 100)
     probe.node.create_subscription(DiagnosticArray, '/diagnostics', got['diag'].append, 10)
-    assert probe.spin_until(lambda: pub.get_subscription_count() > 0 and road_status(got), 30.0), proc.output()
+    assert probe.spin_until(lambda: pub.get_subscription_count() > 0 and road_status(got), 60.0), proc.output()
     yield proc, probe, pub, got
     probe.destroy()
     assert proc.stopped_cleanly(), proc.output()

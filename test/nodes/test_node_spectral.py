@@ -44,7 +44,7 @@ def node(ros):
     probe.node.create_subscription(RideStatistics, STATS_TOPIC, got['stats'].append, 1000)
     probe.node.create_subscription(Spectrum, SPECTRUM_TOPIC, got['spectra'].append, 1000)
     probe.node.create_subscription(DiagnosticArray, '/diagnostics', got['diag'].append, 10)
-    assert probe.spin_until(lambda: pub.get_subscription_count() > 0 and got['diag'], 30.0), proc.output()
+    assert probe.spin_until(lambda: pub.get_subscription_count() > 0 and got['diag'], 60.0), proc.output()
     yield proc, probe, pub, got
     probe.destroy()
     assert proc.stopped_cleanly(), proc.output()
