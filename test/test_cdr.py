@@ -222,3 +222,16 @@ def test_sequences_at_once_are_the_message():
     m, values = random_message(RideEstimate, 4, 0)
     assert est.sequences == () and est.encode_arrays(7, 'abcd', values, np.zeros((0, 0))) == \
         est.encode(7, 'abcd', values)
+
+
+@pytest.mark.parametrize('name', ['/a', '/hybrid_model_node', '/fl/hybrid_model_node', '/x' * 37])
+def test_lockstep_running_template_is_the_message(name):
+    """The consumers' RUNNING reports (nodes/lockstep.py), published as bytes: rclpy reads back the message, for
+    names of every length modulo 4 (the padding before the state and the stamp) and stamps to the ends."""
+    from ros2_tire_ride.nodes.lockstep import _running_template
+    from ros2_tire_ride_msgs.msg import LockstepProgress
+    prefix, pack = _running_template(name)
+    for sec, nsec in ((0, 0), (1, 999_999_999), (2**31 - 1, 999_999_999), (-2**31, 1)):
+        m = deserialize_message(prefix + pack(sec, nsec), LockstepProgress)
+        assert (m.node, m.state, m.stamp.sec, m.stamp.nanosec) == (name, LockstepProgress.RUNNING, sec, nsec)
+        assert len(prefix) + 8 == len(serialize_message(m))

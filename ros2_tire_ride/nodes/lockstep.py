@@ -221,6 +221,22 @@ def unmatched(node, subscriptions=(), publishers=(), need_publisher: bool = True
     return None
 
 
+def _running_template(name: str):
+    """(prefix, pack): a RUNNING report at (sec, nanosec) serialized is ``prefix + pack(sec, nanosec)`` (the
+    stamp is the message's last field).  rclpy's conversion of the message cost a consumer four raw
+    publishes; checked here by reading one back (not byte for byte: Fast CDR leaves padding unset)."""
+    import struct
+
+    from rclpy.serialization import deserialize_message, serialize_message
+    prefix = serialize_message(LockstepProgress(node=name, state=LockstepProgress.RUNNING))[:-8]
+    pack = struct.Struct('<iI' if prefix[1] == 1 else '>iI').pack     # CDR header: 0x0001 little endian
+    back = deserialize_message(prefix + pack(2**31 - 1, 999_999_999), LockstepProgress)
+    if (back.node, back.state, back.stamp.sec, back.stamp.nanosec) != \
+            (name, LockstepProgress.RUNNING, 2**31 - 1, 999_999_999):
+        raise RuntimeError(f'LockstepProgress: unexpected serialized layout ({back})')
+    return prefix, pack
+
+
 class LockstepReporter:
     """The consumer's side: publishes its progress on ``/lockstep`` (only under simulated time).
 
@@ -238,6 +254,7 @@ class LockstepReporter:
         self._sent_ns = None          # progress last published
         self._latest_ns = None        # progress last reached
         self._msg = LockstepProgress(node=self.name, state=LockstepProgress.WAITING)
+        self._running = _running_template(self.name)
         self._timer = node.create_timer(JOIN_PERIOD_S, self._heartbeat,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -262,10 +279,9 @@ class LockstepReporter:
         if self._sent_ns is not None and not force and stamp_ns - self._sent_ns < REPORT_STEP_S * 1e9:
             return
         self._sent_ns = int(stamp_ns)
-        m = self._msg
-        m.state = LockstepProgress.RUNNING
-        m.stamp.sec, m.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        self.pub.publish(m)
+        self._msg.state = LockstepProgress.RUNNING
+        prefix, pack = self._running
+        self.pub.publish(prefix + pack(*divmod(int(stamp_ns), 1_000_000_000)))
 
     def leave(self) -> None:
         """Publish LEAVING (the source stops waiting for this node) and stop the heartbeat."""
