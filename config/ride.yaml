@@ -59,7 +59,7 @@
       speed_source: road     # road (road/profile, the simulated suite) | odom (nav_msgs/Odometry)
     # the road publisher's drive (only road_profile_publisher reads these; kept in /** so that a plain
     # `-p publish_clock:=true` or a launch file's parameters override them)
-    publish_period: 0.005    # s: road/profile blocks (the demo and the launch file use 0.02 under the clock)
+    publish_period: 0.005    # s: road/profile blocks (the demo and the launch file use 0.05 under the clock)
     publish_clock: false     # true: drive /clock (simulated time, in lockstep with the other nodes)
     clock_rate: 1.0          # with publish_clock: most simulated s per wall s (0: as fast as they allow)
     wait_for_subscribers: 0

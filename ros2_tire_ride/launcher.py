@@ -45,9 +45,11 @@ RECORDER = 'ride_bag'
 RECORDER_STOP_S = 30.0
 CLOCK_START_S = 1.0
 #: road block length under the simulated clock: the simulation step.  Nothing waits for a block in
-#: simulated time, and each message costs the nodes about 0.2 ms of DDS and rclpy work, so blocks of
-#: 20 ms (not the 5 ms that keep real-time latency low) let the suite run 15x real time instead of 9x
-SIM_STEP_S = 0.02
+#: simulated time, and each message costs the nodes DDS and rclpy work (a reliable publish to another
+#: process about 50-90 us of the publisher's CPU here), so blocks of 50 ms (not the 5 ms that keep
+#: real-time latency low): bench_pipeline --sim ran 13-14x real time with them against 10-11x with
+#: 20 ms blocks and 9x with 5 ms, the same results to every printed digit (bench/README.md)
+SIM_STEP_S = 0.05
 STALL_S = 60.0           # the demo gives up when simulated time has not moved for this long (wall s)
 
 

@@ -48,8 +48,8 @@ LOCKSTEP_TOPIC = '/lockstep'
 LOCKSTEP_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 #: a consumer reports RUNNING progress each time it moved by this much simulated time (s): below the smallest
-#: lead (lockstep.lead > 0.05 s), so a source never waits for a heartbeat, and every other 20 ms road block of
-#: the suite (each report costs a consumer more than a ride/state block: 0.02 s took 13 % of the hybrid node)
+#: lead (lockstep.lead > 0.05 s), so a source never waits for a heartbeat, and once per 50 ms road block of
+#: the suite (reports every 20 ms took 13 % of the hybrid node's CPU)
 REPORT_STEP_S = 0.04
 JOIN_PERIOD_S = 0.2
 #: the start gate holds until every consumer has been ready this long (wall s): a consumer re-checks its

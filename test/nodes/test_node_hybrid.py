@@ -270,7 +270,7 @@ def test_simulated_time_swaps_exactly_at_the_new_speed_and_reports_progress(ros,
         def last_running():
             r = [p.stamp.sec * 10**9 + p.stamp.nanosec for p in h.progress if p.state == LockstepProgress.RUNNING]
             return r
-        # progress reports every 20 ms of stream at least, in order, up to the last block
+        # progress reports (every 40 ms of stream), in order, up to the last block
         assert h.probe.spin_until(lambda: last_running() and last_running()[-1] >= T0_NS + 980 * MS, 10.0), \
             last_running()[-3:]
         assert last_running() == sorted(last_running())
