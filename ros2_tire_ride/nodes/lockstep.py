@@ -221,6 +221,9 @@ def unmatched(node, subscriptions=(), publishers=(), need_publisher: bool = True
     return None
 
 
+_LAST_TIME_NS = (2**31 - 1) * 1_000_000_000 + 999_999_999     # builtin_interfaces/Time: int32 sec
+
+
 def _running_template(name: str):
     """(prefix, pack): a RUNNING report at (sec, nanosec) serialized is ``prefix + pack(sec, nanosec)`` (the
     stamp is the message's last field).  rclpy's conversion of the message cost a consumer four raw
@@ -281,7 +284,9 @@ class LockstepReporter:
         self._sent_ns = int(stamp_ns)
         self._msg.state = LockstepProgress.RUNNING
         prefix, pack = self._running
-        self.pub.publish(prefix + pack(*divmod(int(stamp_ns), 1_000_000_000)))
+        # (a stamp past the last instant a Time holds is reported as that instant: no clock goes further)
+        sec, nsec = divmod(min(int(stamp_ns), _LAST_TIME_NS), 1_000_000_000)
+        self.pub.publish(prefix + pack(sec, nsec))
 
     def leave(self) -> None:
         """Publish LEAVING (the source stops waiting for this node) and stop the heartbeat."""
