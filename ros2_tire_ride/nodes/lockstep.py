@@ -282,10 +282,12 @@ class LockstepReporter:
         if self._sent_ns is not None and not force and stamp_ns - self._sent_ns < REPORT_STEP_S * 1e9:
             return
         self._sent_ns = int(stamp_ns)
-        self._msg.state = LockstepProgress.RUNNING
-        prefix, pack = self._running
         # (a stamp past the last instant a Time holds is reported as that instant: no clock goes further)
         sec, nsec = divmod(min(int(stamp_ns), _LAST_TIME_NS), 1_000_000_000)
+        m = self._msg                      # what the heartbeat repeats
+        m.state = LockstepProgress.RUNNING
+        m.stamp.sec, m.stamp.nanosec = sec, nsec
+        prefix, pack = self._running
         self.pub.publish(prefix + pack(sec, nsec))
 
     def leave(self) -> None:
