@@ -360,10 +360,21 @@ SIMULATE_DOC = ("Run the hybrid model over the road/profile of ROAD_BAG with the
                 "(a what-if run) and write the hybrid-model node's outputs to --out.")
 
 
-def _ros2_duration(text):
-    v = float(text)
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f'{text} s: allowed a finite duration >= 0 s')
+#: the longest duration an option takes (s): 115 days (a sleep, an int64 of ns and time_t all hold it)
+MAX_DURATION_S = 1e7
+#: the smallest split size (bytes): the recorder checks the file after each message, so a split below this
+#: opened a file per message and fell behind the stream (one file per message at -b 1)
+MIN_SPLIT_BYTES = 16384
+
+
+def duration_s(text):
+    """A duration option (s): a number in [0, MAX_DURATION_S]."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if not (0 <= v <= MAX_DURATION_S):
+        raise argparse.ArgumentTypeError(f'{text} s: allowed [0, {MAX_DURATION_S:g}] s')
     return v
 
 
@@ -394,9 +405,9 @@ def build_ride_bag_parser():
                         'distribution in use)')
     p.add_argument('--metadata-version', type=int, choices=(8, 9), help='override the metadata version')
     p.add_argument('-b', '--max-bag-size', type=int, default=0, help='split at this many bytes (0: never)')
-    p.add_argument('-d', '--max-bag-duration', type=_ros2_duration, default=0.0,
+    p.add_argument('-d', '--max-bag-duration', type=duration_s, default=0.0,
                    help='split after this many seconds of bag time (0: never)')
-    p.add_argument('--duration', type=_ros2_duration, default=0.0,
+    p.add_argument('--duration', type=duration_s, default=0.0,
                    help='stop after this many wall seconds (0: until a signal)')
     p.add_argument('--max-total-size', type=int, default=0, help='stop after this many bytes of messages')
     p.add_argument('--use-sim-time', action='store_true', help='stamp messages with /clock')
@@ -414,11 +425,11 @@ def build_ride_bag_parser():
                    help='publish /clock at HZ (default 40) with the bag time')
     p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
     p.add_argument('-m', '--remap', nargs='+', metavar='OLD:=NEW', help='publish topic OLD as NEW')
-    p.add_argument('--delay', type=_ros2_duration, default=0.0, help='sleep before playing, s')
-    p.add_argument('--start-offset', type=_ros2_duration, default=0.0, help='skip the first seconds of the bag')
+    p.add_argument('--delay', type=duration_s, default=0.0, help='sleep before playing, s')
+    p.add_argument('--start-offset', type=duration_s, default=0.0, help='skip the first seconds of the bag')
     p.add_argument('--wait-for-subscribers', type=int, nargs='?', const=1, default=0, metavar='N',
                    help='start when every played topic has N subscribers (default 1)')
-    p.add_argument('--wait-timeout', type=_ros2_duration, default=30.0,
+    p.add_argument('--wait-timeout', type=duration_s, default=30.0,
                    help='longest wait for --wait-for-subscribers, s (then play anyway, with a warning)')
     p.add_argument('--lockstep', type=int, default=0, metavar='N',
                    help='with --clock: wait for N consumers on /lockstep and never run more than '
@@ -441,8 +452,12 @@ def cmd_record(args):
         raise BagError(None, 'give topics or --all, not both')
     if args.qos_depth < 100:
         raise BagError(None, f'--qos-depth {args.qos_depth} is below 100 (bursts would be lost)')
-    if args.max_bag_size < 0 or args.max_total_size < 0:
-        raise BagError(None, 'sizes must be >= 0')
+    if args.max_bag_size != 0 and not MIN_SPLIT_BYTES <= args.max_bag_size:
+        raise BagError(None, f'--max-bag-size {args.max_bag_size}: allowed 0 (never split) or at least '
+                       f'{MIN_SPLIT_BYTES} bytes')
+    if args.max_total_size < 0:
+        raise BagError(None, f'--max-total-size {args.max_total_size}: allowed 0 (no limit) or more bytes')
+    _check_node_name(args.node_name)
     if args.output is None:
         args.output = Path(datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S'))
     if args.output.exists():
@@ -451,8 +466,21 @@ def cmd_record(args):
     return run_record(args, args.ros_args)
 
 
+def _check_node_name(name):
+    """Refuse a --node-name rclpy would refuse, before anything is created (it raised a traceback and left
+    the output directory behind)."""
+    from rclpy.exceptions import InvalidNodeNameException
+    from rclpy.validate_node_name import validate_node_name
+    try:
+        validate_node_name(name)
+    except InvalidNodeNameException as exc:
+        raise BagError(None, f'--node-name {name!r}: not a valid ROS node name ({str(exc).splitlines()[0]})') \
+            from None
+
+
 def cmd_play(args):
     from .player import run_play
+    _check_node_name(args.node_name)
     return run_play(args, args.ros_args)
 
 

@@ -51,7 +51,15 @@ def parse_remaps(items) -> dict:
         old, new = item.split(':=', 1)
         if not old or not new:
             raise BagError(None, f'--remap {item!r}: expected old:=new')
-        out[old if old.startswith('/') else '/' + old] = new if new.startswith('/') else '/' + new
+        old, new = (x if x.startswith('/') else '/' + x for x in (old, new))
+        from rclpy.exceptions import InvalidTopicNameException
+        from rclpy.validate_topic_name import validate_topic_name
+        try:
+            validate_topic_name(new)
+        except InvalidTopicNameException as exc:
+            raise BagError(None, f'--remap {item!r}: {new!r} is not a valid topic name '
+                           f'({str(exc).splitlines()[0]})') from None
+        out[old] = new
     return out
 
 
@@ -61,6 +69,8 @@ _AS_PARAMETER = (('--lockstep', 'lockstep', 'lockstep.consumers'),
                  ('--lockstep-timeout', 'lockstep_timeout', 'lockstep.timeout'),
                  ('--wait-for-subscribers', 'wait_for_subscribers', 'wait_for_subscribers'))
 MAX_CLOCK_HZ = 10000.0
+#: -r: slower than this a replay does not end (one message of a second-long bag per quarter hour)
+MIN_RATE = 1e-3
 
 
 def check_play_options(opts) -> None:
@@ -78,9 +88,9 @@ def check_play_options(opts) -> None:
     lockstep = int(getattr(opts, 'lockstep', 0) or 0)
     if lockstep and not opts.clock:
         raise BagError(None, '--lockstep needs --clock: the player is then the clock its consumers follow')
-    if not (math.isfinite(opts.rate) and (opts.rate > 0 or (lockstep and opts.rate == 0))):
-        raise BagError(None, f'--rate {opts.rate:g}: allowed a finite factor > 0 (or 0 with --lockstep: as fast '
-                       'as the consumers allow)')
+    if not (math.isfinite(opts.rate) and (opts.rate >= MIN_RATE or (lockstep and opts.rate == 0))):
+        raise BagError(None, f'--rate {opts.rate:g}: allowed a finite factor >= {MIN_RATE:g} (or 0 with --lockstep: '
+                       'as fast as the consumers allow)')
     if opts.clock and not 0 < opts.clock <= MAX_CLOCK_HZ:
         raise BagError(None, f'--clock {opts.clock:g} Hz: allowed (0, {MAX_CLOCK_HZ:g}] Hz (or no --clock)')
 
@@ -168,8 +178,9 @@ def run_play(opts, ros_args) -> int:
                                  for i in node.get_subscriptions_info_by_topic(remaps.get(name, name)))
                     print(f'ride_bag play: {remaps.get(name, name)}: {pub.get_subscription_count()} matched; '
                           f"subscribers known: {', '.join(who) or '-'}", flush=True)
-            if opts.delay > 0:
-                time.sleep(opts.delay)
+            t_go = time.monotonic() + opts.delay
+            while not stop.requested and time.monotonic() < t_go:      # (a signal ends the wait too)
+                time.sleep(min(0.05, max(t_go - time.monotonic(), 0.0)))
             print(f'ride_bag play: {bag.path}: ' + ', '.join(f'{n} -> {remaps.get(n, n)}' if n in remaps else n
                                                                for n in sorted(pubs))
                   + f' at {opts.rate:g}x' + (' (loop)' if opts.loop else '')

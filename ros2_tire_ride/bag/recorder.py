@@ -28,7 +28,8 @@ drops them).
 SIGINT (Ctrl-C) and SIGTERM stop the recording cleanly: the subscriptions
 are drained of what already arrived (until 0.2 s pass without a message,
 at most 3 s), the storage file is finished and ``metadata.yaml`` written.
-A second signal skips the drain.  The storage is flushed to the OS every
+A second signal skips the drain.  A ``--duration`` or ``--max-total-size``
+stop takes what is already waiting in the queues too.  The storage is flushed to the OS every
 second (sqlite commits, MCAP chunks), and ``metadata.yaml`` is rewritten at
 every split, so even a killed recorder leaves its finished files readable.
 """
@@ -323,6 +324,14 @@ def run_record(opts, ros_args) -> int:
                     last, quiet = rec.received, time.monotonic()
                 elif time.monotonic() - quiet > 0.2:
                     break
+        elif limit_hit:
+            # what had arrived by the limit is recorded too (it was dropped without a word): the queues are
+            # taken while they hold something, at most DRAIN_S; what comes after the limit is not waited for
+            t_end = time.monotonic() + DRAIN_S
+            last = None
+            while last != rec.received and time.monotonic() < t_end and rclpy.ok() and not stop.requested:
+                last = rec.received
+                executor.spin_once(timeout_sec=0.0)
         rec.finish()
         writer.close()
         why = limit_hit or (f'signal {signal.Signals(stop.signal).name}' if stop.signal else 'shutdown')

@@ -551,8 +551,23 @@ def test_play_refuses_options_out_of_range(good_bag, args, needles):
 def test_play_refusal_from_the_console_script(good_bag):
     _fails(run_cli('play', str(good_bag), '--clock', '--lockstep', '1', '--lockstep-lead', 'nan'),
            'ride_bag play: error: --lockstep-lead', 'not finite')
-    r = run_cli('play', str(good_bag), '--delay', 'inf')              # argparse: usage and the error
-    assert r.returncode == 2 and 'finite duration' in r.stderr and 'Traceback' not in r.stderr, r.stderr
+    _fails(run_cli('play', str(good_bag), '-r', '1e-300'), '--rate 1e-300', '>= 0.001')     # waited for ever
+    # rclpy's own refusals, raised as tracebacks before
+    _fails(run_cli('play', str(good_bag), '--node-name', 'bad name'), "--node-name 'bad name'", 'not a valid')
+    _fails(run_cli('play', str(good_bag), '-m', '/road/profile:=bad name'), "'/bad name' is not a valid topic")
+    for opt, value in (('--delay', 'inf'), ('--delay', '1e308'), ('--wait-timeout', '1e308')):
+        r = run_cli('play', str(good_bag), opt, value)                # argparse: usage and the error
+        assert r.returncode == 2 and 'allowed [0, 1e+07] s' in r.stderr and 'Traceback' not in r.stderr, r.stderr
+
+
+def test_record_refusals_leave_nothing_behind(tmp_path):
+    out = tmp_path / 'rec'
+    _fails(run_cli('record', '-o', str(out), '--node-name', 'bad name', '/road/profile'), '--node-name')
+    _fails(run_cli('record', '-o', str(out), '-b', '1', '/road/profile'), '--max-bag-size 1', 'at least 16384')
+    _fails(run_cli('record', '-o', str(out), '--max-total-size', '-1', '/road/profile'), '--max-total-size -1')
+    r = run_cli('record', '-o', str(out), '-d', '1e308', '/road/profile')
+    assert r.returncode == 2 and 'allowed [0, 1e+07] s' in r.stderr and 'Traceback' not in r.stderr, r.stderr
+    assert not out.exists()
 
 
 def test_unknown_type_and_wrong_topics(tmp_path, good_bag):
