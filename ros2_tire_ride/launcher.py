@@ -281,7 +281,7 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
                   record=record)
     try:
         with suite:
-            changed = False
+            changed, speed_set = False, None
             last_t, last_move = -1.0, time.monotonic()
             while True:
                 ex.spin_once(timeout_sec=0.05)
@@ -299,8 +299,15 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
                         log(f'--- {name} (last lines)\n{suite.tail(name)}', file=sys.stderr)
                     return 1
                 if speed_change is not None and not changed and now > CLOCK_START_S + duration / 2:
-                    _set_speed(node, speed_change, log)
-                    changed = True
+                    speed_set, changed = _set_speed(node, speed_change), True
+                if speed_set is not None and speed_set.done():
+                    res = speed_set.result().results[0]
+                    speed_set = None
+                    if not res.successful:      # (the CLI checks the speed first: this is a last guard)
+                        log(f'error: the road publisher refused speed {speed_change:g} m/s: {res.reason}',
+                            file=sys.stderr)
+                        return 2
+                    log(f'speed set to {speed_change:g} m/s')
                 if got['stats'] is not None and _final_counters(got['diag'], end_ns, road_ns, observe) and \
                         (not observe or _took_everything(got, end_ns, lag_ns)):
                     break
@@ -469,11 +476,11 @@ def _final_counters(diag_msgs, end_ns: int, road_period_ns: int, observer: bool 
     return out
 
 
-def _set_speed(node, speed: float, log):
-    """Set the road publisher's speed parameter (the other nodes follow the messages)."""
+def _set_speed(node, speed: float):
+    """Ask the road publisher to take ``speed`` (the other nodes follow the messages): the future of the
+    set, whose result the demo's loop reads as it spins."""
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     client = AsyncParameterClient(node, 'road_profile_publisher')
     client.wait_for_services(timeout_sec=5.0)
-    client.set_parameters([Parameter('speed', value=float(speed))])
-    log(f'speed set to {speed:g} m/s')
+    return client.set_parameters([Parameter('speed', value=float(speed))])

@@ -39,7 +39,7 @@ from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
 from ..model.integrator import RideIntegrator, block_fault
 from ..model.modal import DEFAULT_OUTPUTS
-from ..model.parameters import ParameterError
+from ..model.parameters import ParameterError, check_rates
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
 from ..topics import SENSOR_TOPICS, ride_state_rows
 from .errors import BagError
@@ -187,6 +187,7 @@ def simulate_bag(road_bag, values: dict, out_bag, *, topic: str | None = None, s
     ``sensor_frames``: frame ids of the accelerometers ({'body': 'imu_link', 'hub': 'hub_link'} by default).
     """
     t_wall = time.perf_counter()
+    check_rates(values)
     out_path = Path(out_bag)
     if out_path.exists():
         raise BagError(out_path, 'exists already; choose a new output bag')

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..model.parameters import ParameterError
+from ..model.parameters import ParameterError, check_rates, hybrid_from_flat, load_parameter_file, validate_value
 from .common import add_common, config_dir, float_in_range
 
 __all__ = ['register']
@@ -17,8 +17,17 @@ def cmd_demo(args):
     from ..launcher import run_demo
     duration = float_in_range(args.duration, '--duration', 0.0, MAX_DURATION_S)
     clock_rate = float_in_range(args.clock_rate, '--clock-rate', 0.0, 1000.0, allow_lo=True)
-    if args.speed_change is not None and not (math.isfinite(args.speed_change) and args.speed_change > 0):
-        raise ParameterError('--speed-change', f'{args.speed_change!r} must be a speed > 0 m/s')
+    params = args.params or config_dir() / 'ride.yaml'
+    values = load_parameter_file(params)
+    check_rates(values)                # before any node starts (the observer exited 2 on its own, the demo 1)
+    if args.speed_change is not None:
+        if not (math.isfinite(args.speed_change) and args.speed_change > 0):
+            raise ParameterError('--speed-change', f'{args.speed_change!r} must be a speed > 0 m/s')
+        try:                           # the road publisher refused 500 m/s, and the demo said it was set
+            validate_value('speed', args.speed_change)
+            hybrid_from_flat(values, speed=args.speed_change)
+        except ParameterError as exc:
+            raise ParameterError('--speed-change', f'{str(exc).split(": ", 1)[1]} (as {exc.name})') from None
     record = None
     if args.record is not None:
         record = Path(args.record)
@@ -26,7 +35,7 @@ def cmd_demo(args):
             raise ParameterError('--record', f'{record} exists already; the bag needs a new directory')
         if not record.absolute().parent.is_dir():
             raise ParameterError('--record', f'{record}: no directory {record.absolute().parent} to create it in')
-    return run_demo(params_file=args.params or config_dir() / 'ride.yaml', duration=duration,
+    return run_demo(params_file=params, duration=duration,
                     clock_rate=clock_rate, speed_change=args.speed_change, record=record)
 
 

@@ -419,6 +419,16 @@ def check_road_band(values: Mapping) -> tuple:
     return n_min, n_max
 
 
+def check_rates(values: Mapping) -> None:
+    """``model.publish_rate`` and ``sensors.rate`` must divide ``model.integration_rate`` (the outputs and the
+    readings sit on knots), or ParameterError naming the one that does not."""
+    fs = float(values['model.integration_rate'])
+    for name in ('model.publish_rate', 'sensors.rate'):
+        ratio = fs / float(values[name])
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ParameterError(name, f'{float(values[name]):g} Hz must divide model.integration_rate = {fs:g} Hz')
+
+
 #: parameters of single nodes and of ROS itself that a parameter file may set beside the schema's
 NODE_PARAMETERS = frozenset({'frame_id', 'contact_frame_id', 'imu_frame_id', 'hub_frame_id', 'road_frame_id',
                              'use_sim_time', 'strict_parameters'})

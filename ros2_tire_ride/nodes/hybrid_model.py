@@ -63,7 +63,7 @@ from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
 from ..model.integrator import IntegratorCounters, RideIntegrator, block_fault
 from ..model.modal import DEFAULT_OUTPUTS
-from ..model.parameters import ParameterError, hybrid_from_flat
+from ..model.parameters import ParameterError, check_rates, hybrid_from_flat
 from ..model.road_events import PLAUSIBLE_ELEVATION_M, PLAUSIBLE_SLOPE, plausibility_warnings
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
 from ..topics import ride_state_arrays, ride_state_scalars
@@ -182,11 +182,7 @@ class HybridModelNode(Node):
         if self.integrator is not None:
             # the running speed must stay below the critical speed of the new tire (eq. 2.2)
             dataclasses.replace(params, omega_bar=self.integrator.model_speed / params.tire.a)
-        for name in ('model.publish_rate', 'sensors.rate'):
-            ratio = values['model.integration_rate'] / values[name]
-            if abs(ratio - round(ratio)) > 1e-9:
-                raise ParameterError(name, f'{values[name]:g} Hz must divide '
-                                     f'model.integration_rate = {values["model.integration_rate"]:g} Hz')
+        check_rates(values)
 
     def _apply(self, values, changed):
         if self.integrator is not None and changed - {'speed', 'model.speed_tolerance', 'model.max_gap'}:

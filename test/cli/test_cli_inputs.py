@@ -39,6 +39,8 @@ def refusal(capsys, argv) -> str:
     (['demo', '--duration', '-1'], '--duration: -1.0 is outside the allowed range (0, 3600]'),
     (['demo', '--clock-rate', '-2'], '--clock-rate: -2.0 is outside the allowed range [0, 1000]'),
     (['demo', '--speed-change', '0'], '--speed-change: 0.0 must be a speed > 0 m/s'),
+    # the road publisher refused it, and the demo printed "speed set to 500 m/s" and went on at 19.2
+    (['demo', '--speed-change', '500'], '--speed-change: 500.0 is outside the allowed range [0, 100] m/s (as speed)'),
     (['iri', '--road', 'none', '--events', 'bump@5:0.05:0.5', '--start', 'inf'], '--start: inf is outside'),
     (['iri', '--road', 'none', '--events', 'bump@5:0.05:0.5', '--segment', '1e-9'],
      '--segment: 1e-09 m over 40.5 m of road is 4.05e+10 segments; allowed at most 1e+06'),
@@ -57,6 +59,21 @@ def test_demo_record_wants_a_new_directory(capsys, tmp_path):
     assert f'--record: {tmp_path} exists already; the bag needs a new directory' in err
     err = refusal(capsys, ['demo', '--record', str(tmp_path / 'no' / 'bag')])
     assert f"--record: {tmp_path / 'no' / 'bag'}: no directory {tmp_path / 'no'} to create it in" in err
+
+
+@pytest.mark.parametrize('key, rate', [('model.publish_rate', 300.0), ('sensors.rate', 300.0)])
+def test_rates_that_do_not_divide_the_integration_rate_are_refused_before_anything_runs(capsys, tmp_path, key,
+                                                                                       rate):
+    """bag simulate raised the integrator's ValueError as a traceback; the demo started its four nodes, the
+    observer exited 2 and the demo 1 with its log."""
+    section, name = key.split('.')
+    f = tmp_path / 'p.yaml'
+    f.write_text(f'{section}:\n  {name}: {rate}\n')
+    want = f'{key}: 300 Hz must divide model.integration_rate = 2000 Hz'
+    assert want in refusal(capsys, ['demo', '--params', str(f), '--duration', '1'])
+    assert want in refusal(capsys, ['bag', 'simulate', str(tmp_path / 'no_road_bag_needed'), '--params', str(f),
+                                    '--out', str(tmp_path / 'out')])
+    assert not (tmp_path / 'out').exists()
 
 
 def test_weighting_reads_params_only_for_the_digital_filters_rate(capsys, tmp_path):
