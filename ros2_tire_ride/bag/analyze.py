@@ -19,7 +19,7 @@ import numpy as np
 
 from ..model.analyzer import RideAnalyzer, state_fault
 from ..model.statistics import SIGNAL_UNITS, SIGNALS, ride_prediction, welch_psd
-from ..topics import block_size, signals_of
+from ..topics import block_last_ns, block_size, signals_of
 from .errors import BagError
 from .reader import BagReader, stamp_ns
 from .typestore import STATE_TOPIC, STATE_TYPE, STATS_TOPIC, STATS_TYPE
@@ -103,6 +103,15 @@ def analyze_bag(path, values: dict, *, topic: str | None = None, window: float |
         recorded = node_reports(bag)
     if not msgs:
         raise BagError(path, f'topic {name} has no messages')
+    if end is not None:
+        # (nan raised a traceback; past the last sample the window was empty, all NaN, and exited 0)
+        last = msgs[-1]
+        h = float(last.sample_period)
+        last_ns = block_last_ns(stamp_ns(last.header.stamp), block_size(last), h) \
+            if math.isfinite(h) and 0 < h <= 3600 else stamp_ns(last.header.stamp)
+        if not (math.isfinite(end) and end <= last_ns * 1e-9):
+            raise BagError(path, f'--end {end:g} s: allowed up to the last {name} sample, '
+                           f'{last_ns * 1e-9:.6f} s')
     failed = {}
 
     @functools.lru_cache(maxsize=8)

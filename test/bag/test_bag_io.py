@@ -584,6 +584,8 @@ def test_unknown_type_and_wrong_topics(tmp_path, good_bag):
            'type ros2_tire_ride_msgs/msg/RoadProfile, not ros2_tire_ride_msgs/msg/RideState')
     _fails(run_main('analyze', str(good_bag), '--window', '-1', tire_ride=True), 'spectral.window')
     _fails(run_main('analyze', str(good_bag), '--end', '0.5'), 'no /ride/state sample')
+    for end in ('nan', 'inf', '100'):      # a traceback, an OverflowError, an empty window of NaN and exit 0
+        _fails(run_main('analyze', str(good_bag), f'--end={end}'), f'--end {end} s: allowed up to the last')
     _fails(run_main('simulate', str(good_bag), '--out', str(tmp_path / 'x')), '--params FILE is required')
     states = tmp_path / 'states'
     with BagWriter(states) as w:
