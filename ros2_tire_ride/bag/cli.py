@@ -514,6 +514,9 @@ def ride_bag_main(argv=None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        from ..cli import closed_pipe
+        return closed_pipe()
     return int(rc or 0)
 
 

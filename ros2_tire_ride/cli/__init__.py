@@ -50,7 +50,17 @@ def main(argv=None) -> int:
     except ParameterError as exc:
         print(f'tire-ride {args.command}: error: {exc}', file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return closed_pipe()
     return int(rc or 0)
+
+
+def closed_pipe() -> int:
+    """The reader of the output went away (``| head``): end quietly with the status of a command killed by
+    SIGPIPE (128 + 13), stdout pointed at /dev/null so that the interpreter's last flush does not raise."""
+    import os
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 141
 
 
 if __name__ == '__main__':

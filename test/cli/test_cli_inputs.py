@@ -120,3 +120,17 @@ def test_shipped_config_files_still_give_their_roads(capsys):
     for name in ('ride.yaml', 'thesis.yaml'):
         assert cli.main(['road', '--params', str(config_dir() / name), '--length', '20', '--json']) == 0
         assert json.loads(capsys.readouterr().out)['road']['kind'] == 'synthesized'
+
+
+def test_output_into_a_closed_pipe_ends_quietly():
+    """`tire-ride ... | head`: exit 141 (SIGPIPE's status) and nothing on stderr, not a BrokenPipeError
+    traceback (the output, 2 MB, is far beyond a pipe's buffer)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    p = subprocess.Popen([str(Path(sys.executable).parent / 'tire-ride'), 'shapes', '--json', '--points', '5001'],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.read(100)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141 and err == '', err
