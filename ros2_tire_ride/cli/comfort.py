@@ -30,6 +30,7 @@ __all__ = ['register', 'run_comfort', 'run_road', 'road_options', 'road_values',
 DEFAULT_DURATION_S = 60.0
 DEFAULT_SETTLE_S = 5.0
 MAX_DURATION_S = 3600.0
+MIN_DURATION_S = 1.0          # s: the running r.m.s. window of the MTVV (ISO 2631-1 6.3.1)
 
 
 # ---------------------------------------------------------------------------- the road of the options
@@ -148,7 +149,9 @@ def run_comfort(args) -> dict:
         raise ParameterError('--speed', str(exc).split(': ', 1)[1]) from None
     if speed <= 0:
         raise ParameterError('--speed', f'{speed:g} m/s: the ride needs a forward speed > 0 (allowed (0, 100] m/s)')
-    duration = float_in_range(args.duration, '--duration', 0.0, MAX_DURATION_S)
+    # at least the 1 s of ISO 2631-1's running r.m.s. (MTVV): shorter, a_w came from one sample (or, below
+    # one integration step, an IndexError)
+    duration = float_in_range(args.duration, '--duration', MIN_DURATION_S, MAX_DURATION_S, allow_lo=True)
     settle = float_in_range(args.settle, '--settle', 0.0, 600.0, allow_lo=True)
     rv = road_values(values, args)
     road, base, events, psd = build_road(rv, road_names(args))

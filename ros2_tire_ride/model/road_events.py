@@ -45,6 +45,8 @@ MIN_EVENT_RAMP_M = 1e-4
 #: positions beyond a million km are a unit slip (and lose the float resolution of the shapes: the spacing of
 #: doubles is 0.1 um at 1e9 m, 1e284 m at 1e300 m)
 MAX_EVENT_POSITION_M = 1e9
+#: |elevation| of a measured profile (m): above any road on earth, far below what overflows a mean square
+MAX_PROFILE_ELEVATION_M = 1e4
 _PI = math.pi
 
 
@@ -567,6 +569,9 @@ def parse_profile_csv(text: str, source: str = '<text>', **kwargs) -> MeasuredPr
             raise ParameterError(where, f'expected 2 comma-separated values distance_m,elevation_m, '
                                  f'got {len(cells)} in {line!r}')
         vals = [_finite(where, label, c) for label, c in zip(PROFILE_CSV_HEADER, cells)]
+        for label, v, lim in zip(PROFILE_CSV_HEADER, vals, (MAX_EVENT_POSITION_M, MAX_PROFILE_ELEVATION_M)):
+            if abs(v) > lim:        # (1e308 m passed, overflowed the r.m.s. and raised in the road summary)
+                raise ParameterError(where, f'{label} {v:g} m is outside the allowed range [{-lim:g}, {lim:g}] m')
         if xs and vals[0] <= xs[-1]:
             raise ParameterError(where, f'distance {vals[0]:g} m is not greater than {xs[-1]:g} m on line '
                                  f'{lines[-1]}; distances must increase strictly')

@@ -35,6 +35,8 @@ def refusal(capsys, argv) -> str:
     (['weighting', '--name', 'Wk', '--frequencies', '400', '--digital', '--sample-rate', '100'],
      '--frequencies: 400 Hz is above the digital filter'),
     (['road', '--start', 'nan', '--length', '10'], '--start: nan is outside the allowed range'),
+    # one sample of a_s (or an IndexError below one integration step) gave "not uncomfortable"
+    (['comfort', '--duration', '0.0001', '--settle', '0'], '--duration: 0.0001 is outside the allowed range [1, 3600]'),
     (['demo', '--duration', 'nan'], '--duration: nan is outside the allowed range (0, 3600]'),
     (['demo', '--duration', '-1'], '--duration: -1.0 is outside the allowed range (0, 3600]'),
     (['demo', '--clock-rate', '-2'], '--clock-rate: -2.0 is outside the allowed range [0, 1000]'),
@@ -120,6 +122,16 @@ def test_shipped_config_files_still_give_their_roads(capsys):
     for name in ('ride.yaml', 'thesis.yaml'):
         assert cli.main(['road', '--params', str(config_dir() / name), '--length', '20', '--json']) == 0
         assert json.loads(capsys.readouterr().out)['road']['kind'] == 'synthesized'
+
+
+def test_profile_values_out_of_range_are_refused_with_their_line(capsys, tmp_path):
+    """An elevation of 1e308 m overflowed the road summary's r.m.s. (TypeError) and gave IRI inf, exit 0."""
+    f = tmp_path / 'p.csv'
+    f.write_text('distance_m,elevation_m\n0,0\n1,1e308\n2,0\n')
+    err = refusal(capsys, ['road', '--profile', str(f), '--json'])
+    assert f'{f}:3: elevation_m 1e+308 m is outside the allowed range [-10000, 10000] m' in err
+    f.write_text('distance_m,elevation_m\n0,0\n1e12,0.01\n')
+    assert f'{f}:3: distance_m 1e+12 m is outside' in refusal(capsys, ['iri', '--profile', str(f), '--json'])
 
 
 def test_output_into_a_closed_pipe_ends_quietly():
