@@ -497,6 +497,29 @@ class ParameterFile:
                 + ', '.join(f'{n} = {SPECS[n].default!r}' for n in missing))
 
 
+def _unique_keys_loader():
+    """yaml's SafeLoader refusing a key given twice in one mapping (it kept the last and dropped the other
+    without a word: two ``tire:`` blocks set only the second's values)."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        def construct_mapping(self, node, deep=False):
+            seen = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                try:
+                    hash(key)
+                except TypeError:
+                    continue                  # (SafeLoader refuses it with its own message below)
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f'key {key!r} given twice (lines {seen[key] + 1} and '
+                        f'{key_node.start_mark.line + 1}); a parameter file sets each once', key_node.start_mark)
+                seen[key] = key_node.start_mark.line
+            return super().construct_mapping(node, deep)
+    return Loader
+
+
 def read_parameter_file(path: str | Path, strict: bool = False, names=None) -> ParameterFile:
     """Read a parameter YAML file: every schema parameter, validated, with the defaults it leaves.
 
@@ -508,14 +531,14 @@ def read_parameter_file(path: str | Path, strict: bool = False, names=None) -> P
 
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        doc = yaml.load(path.read_text(encoding='utf-8'), Loader=_unique_keys_loader())
     except OSError as exc:
         raise ParameterError(str(path), f'cannot read parameter file: {exc.strerror}') from None
     except UnicodeDecodeError as exc:
         raise ParameterError(str(path), f'not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset '
                              f'{exc.start}); a parameter file is YAML in UTF-8') from None
     except yaml.YAMLError as exc:
-        raise ParameterError(str(path), f'not valid YAML: {exc}') from None
+        raise ParameterError(str(path), f'not valid YAML: {" ".join(str(exc).split())}') from None
     if doc is None:
         doc = {}
     if not isinstance(doc, Mapping):
@@ -528,7 +551,10 @@ def read_parameter_file(path: str | Path, strict: bool = False, names=None) -> P
     values = {name: spec.default for name, spec in SPECS.items()}
     for name, value in flat.items():
         if name in SPECS:
-            values[name] = validate_value(name, value)
+            try:
+                values[name] = validate_value(name, value)
+            except ParameterError as exc:
+                raise ParameterError(str(path), str(exc)) from None
     defaulted = tuple(n for n in SPECS if n not in flat)
     if strict:
         missing = [n for n in defaulted if names is None or n in names]

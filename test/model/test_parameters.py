@@ -154,3 +154,25 @@ def test_a_file_not_in_utf8_is_refused_naming_it(tmp_path):
     with pytest.raises(ParameterError, match='not UTF-8') as exc:
         read_parameter_file(f)
     assert str(f) in str(exc.value)
+
+
+@pytest.mark.parametrize('text, want', [
+    ('tire:\n  a: 0.3\ntire:\n  a: 0.5\n', "key 'tire' given twice (lines 1 and 3)"),      # a whole block dropped
+    ('tire:\n  a: 0.3\n  a: 0.5\n', "key 'a' given twice (lines 2 and 3)"),
+    ('/**:\n  ros__parameters:\n    speed: 10.0\n    speed: 20.0\n', "key 'speed' given twice"),
+])
+def test_a_key_given_twice_is_refused_naming_both_lines(tmp_path, text, want):
+    """YAML kept the last of two equal keys and dropped the other without a word."""
+    f = tmp_path / 'p.yaml'
+    f.write_text(text)
+    with pytest.raises(ParameterError, match='given twice') as exc:
+        read_parameter_file(f)
+    assert str(f) in str(exc.value) and want in str(exc.value)
+
+
+def test_a_value_out_of_range_names_the_file_too(tmp_path):
+    f = tmp_path / 'p.yaml'
+    f.write_text('tire:\n  a: -1\n')
+    with pytest.raises(ParameterError) as exc:
+        read_parameter_file(f)
+    assert str(exc.value) == f'{f}: tire.a: -1.0 is outside the allowed range (0.05, 2] m'
