@@ -137,14 +137,18 @@ def float_in_range(value, name: str, lo: float, hi: float, allow_lo: bool = Fals
 
 
 def float_list(text: str, name: str) -> list[float]:
-    """A comma-separated list of numbers (at least one)."""
+    """A comma-separated list of numbers (at least one; an empty item is refused, as --events does: '1,,2'
+    was read as 1,2)."""
+    items = [x.strip() for x in str(text).split(',')]
+    if not any(items):
+        raise ParameterError(name, 'need at least one value')
+    for k, x in enumerate(items, 1):
+        if not x:
+            raise ParameterError(name, f'{text!r}: item {k} is empty')
     try:
-        vals = [float(x) for x in str(text).split(',') if x.strip()]
+        return [float(x) for x in items]
     except ValueError:
         raise ParameterError(name, f'{text!r} is not a comma-separated list of numbers') from None
-    if not vals:
-        raise ParameterError(name, 'need at least one value')
-    return vals
 
 
 def omega_bar_in_range(p, ob, name: str) -> float:

@@ -5,7 +5,16 @@ import numpy as np
 
 from ..model.parameters import SPECS, ParameterError
 from ..model.road import road_psd_named
-from .common import add_common, emit, float_in_range, int_in_range, load_params, load_values, omega_bar_in_range
+from .common import (
+    add_common,
+    emit,
+    float_in_range,
+    float_list,
+    int_in_range,
+    load_params,
+    load_values,
+    omega_bar_in_range,
+)
 from .modes import HARMONICS_RANGE
 
 __all__ = ['register', 'response_mean_squares']
@@ -124,11 +133,8 @@ def _weighting_sample_rate(args) -> tuple[float | None, str | None]:
 
 def cmd_weighting(args):
     from ..model import comfort
-    try:
-        freqs = np.array([float(x) for x in args.frequencies.split(',') if x.strip()])
-    except ValueError:
-        raise ParameterError('--frequencies', f'{args.frequencies!r} is not a comma-separated list of Hz') from None
-    if freqs.size == 0 or not np.all(np.isfinite(freqs)) or np.any(freqs < 0) \
+    freqs = np.array(float_list(args.frequencies, '--frequencies'))
+    if not np.all(np.isfinite(freqs)) or np.any(freqs < 0) \
             or np.any(freqs > MAX_WEIGHTING_FREQUENCY_HZ):
         raise ParameterError('--frequencies', f'{args.frequencies!r}: need one or more frequencies in the allowed '
                              f'range [0, {MAX_WEIGHTING_FREQUENCY_HZ:g}] Hz')

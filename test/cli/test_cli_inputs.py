@@ -37,6 +37,7 @@ def refusal(capsys, argv) -> str:
     (['road', '--start', 'nan', '--length', '10'], '--start: nan is outside the allowed range'),
     # one sample of a_s (or an IndexError below one integration step) gave "not uncomfortable"
     (['comfort', '--duration', '0.0001', '--settle', '0'], '--duration: 0.0001 is outside the allowed range [1, 3600]'),
+    (['weighting', '--name', 'Wk', '--frequencies', '1,,2'], "--frequencies: '1,,2': item 2 is empty"),
     (['demo', '--duration', 'nan'], '--duration: nan is outside the allowed range (0, 3600]'),
     (['demo', '--duration', '-1'], '--duration: -1.0 is outside the allowed range (0, 3600]'),
     (['demo', '--clock-rate', '-2'], '--clock-rate: -2.0 is outside the allowed range [0, 1000]'),
