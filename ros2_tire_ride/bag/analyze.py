@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.analyzer import RideAnalyzer, state_fault
+from ..model.parameters import check_road_band
 from ..model.statistics import SIGNAL_UNITS, SIGNALS, ride_prediction, welch_psd
 from ..topics import block_last_ns, block_size, signals_of
 from .errors import BagError
@@ -98,6 +99,8 @@ def analyze_bag(path, values: dict, *, topic: str | None = None, window: float |
     made on the way are in :attr:`Analysis.reports`; the node's own report
     stamped ``end``, if the bag holds it, is in :attr:`Analysis.node_report`.
     """
+    if predict:
+        check_road_band(values)          # (else every prediction was NaN, said as a 96-19.2 Hz band)
     with BagReader(path) as bag:
         name, msgs = ride_blocks(bag, topic)
         recorded = node_reports(bag)

@@ -77,6 +77,8 @@ def cmd_analyze(args):
     from ..model.statistics import SIGNAL_UNITS, SIGNALS
     from .analyze import analyze_bag
     plot = check_image_out(args.plot, '--plot')
+    if args.spectra and not args.json:
+        raise ParameterError('--spectra', 'adds the spectra to the JSON output: give --json too')
     _, values = load_values(args, 'ride.yaml')
     if args.window is not None:
         from ..model.parameters import validate_value
@@ -384,6 +386,10 @@ def _custom_data(items):
         if '=' not in item:
             raise BagError(None, f'--custom-data {item!r}: expected KEY=VALUE')
         k, v = item.split('=', 1)
+        if not k.strip():
+            raise BagError(None, f'--custom-data {item!r}: the KEY is empty')
+        if k in out:                   # (the last was kept and the other dropped without a word)
+            raise BagError(None, f'--custom-data: key {k!r} given twice ({k}={out[k]} and {item})')
         out[k] = v
     return out
 

@@ -131,6 +131,10 @@ def run_play(opts, ros_args) -> int:
                                + ', '.join(sorted(names)))
         else:
             want = set(names)
+        stray = sorted(set(remaps) - want)
+        if stray:                           # (a remap of nothing played was ignored)
+            raise BagError(bag.path, '--remap of a topic not played: ' + ', '.join(stray) + '; played: '
+                           + ', '.join(sorted(want)))
         if opts.clock:
             want.discard('/clock')          # the player's own clock replaces the recorded one
         classes = {}

@@ -275,6 +275,9 @@ class BagWriter:
         self.version = DISTRO_VERSION[distro] if version is None else int(version)
         if self.version not in (8, 9):
             raise BagError(self.path, f'metadata version {self.version} cannot be written (8 or 9)')
+        if self.version > DISTRO_VERSION[distro]:         # (it was written, and Humble's rosbag2 fails on it)
+            raise BagError(self.path, f'metadata version {self.version}: {distro} reads version '
+                           f'{DISTRO_VERSION[distro]} at most')
         if max_bag_size < 0 or max_bag_duration < 0:
             raise BagError(self.path, 'split limits must be >= 0 (0 disables splitting)')
         self.storage_id = storage

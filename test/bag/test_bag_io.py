@@ -555,6 +555,7 @@ def test_play_refusal_from_the_console_script(good_bag):
     # rclpy's own refusals, raised as tracebacks before
     _fails(run_cli('play', str(good_bag), '--node-name', 'bad name'), "--node-name 'bad name'", 'not a valid')
     _fails(run_cli('play', str(good_bag), '-m', '/road/profile:=bad name'), "'/bad name' is not a valid topic")
+    _fails(run_cli('play', str(good_bag), '-m', '/nope:=/x'), '--remap of a topic not played: /nope')    # ignored
     for opt, value in (('--delay', 'inf'), ('--delay', '1e308'), ('--wait-timeout', '1e308')):
         r = run_cli('play', str(good_bag), opt, value)                # argparse: usage and the error
         assert r.returncode == 2 and 'allowed [0, 1e+07] s' in r.stderr and 'Traceback' not in r.stderr, r.stderr
@@ -565,6 +566,10 @@ def test_record_refusals_leave_nothing_behind(tmp_path):
     _fails(run_cli('record', '-o', str(out), '--node-name', 'bad name', '/road/profile'), '--node-name')
     _fails(run_cli('record', '-o', str(out), '-b', '1', '/road/profile'), '--max-bag-size 1', 'at least 16384')
     _fails(run_cli('record', '-o', str(out), '--max-total-size', '-1', '/road/profile'), '--max-total-size -1')
+    _fails(run_cli('record', '-o', str(out), '--custom-data', 'k=1', 'k=2', '/road/profile'), "key 'k' given twice")
+    _fails(run_cli('record', '-o', str(out), '--custom-data', '=x', '/road/profile'), 'the KEY is empty')
+    _fails(run_cli('record', '-o', str(out), '--distro', 'humble', '--metadata-version', '9', '/road/profile'),
+           'metadata version 9: humble reads version 8 at most')
     r = run_cli('record', '-o', str(out), '-d', '1e308', '/road/profile')
     assert r.returncode == 2 and 'allowed [0, 1e+07] s' in r.stderr and 'Traceback' not in r.stderr, r.stderr
     assert not out.exists()
@@ -584,6 +589,11 @@ def test_unknown_type_and_wrong_topics(tmp_path, good_bag):
            'type ros2_tire_ride_msgs/msg/RoadProfile, not ros2_tire_ride_msgs/msg/RideState')
     _fails(run_main('analyze', str(good_bag), '--window', '-1', tire_ride=True), 'spectral.window')
     _fails(run_main('analyze', str(good_bag), '--end', '0.5'), 'no /ride/state sample')
+    _fails(run_main('analyze', str(good_bag), '--spectra', tire_ride=True), '--spectra', 'give --json too')
+    band = tmp_path / 'band.yaml'
+    band.write_text(CONFIG.read_text().replace('n_min: 0.01', 'n_min: 5.0').replace('n_max: 10.0', 'n_max: 1.0'))
+    _fails(run_main('analyze', str(good_bag), '--params', str(band), tire_ride=True),     # every prediction NaN,
+           'road.n_min: 5 must be below')                                                  # and exit 0
     for end in ('nan', 'inf', '100'):      # a traceback, an OverflowError, an empty window of NaN and exit 0
         _fails(run_main('analyze', str(good_bag), f'--end={end}'), f'--end {end} s: allowed up to the last')
     _fails(run_main('simulate', str(good_bag), '--out', str(tmp_path / 'x')), '--params FILE is required')
