@@ -315,10 +315,16 @@ def _add_reindex(p):
     p.set_defaults(func=cmd_reindex)
 
 
+def _json_only(p):
+    p.add_argument('--json', action='store_true', help='machine-readable output')
+    return p
+
+
 def _add_offline(sub):
     """``info``, ``analyze``, ``simulate``, ``estimate``, ``iri``, ``reindex``: the offline commands of both
     ``ride_bag`` and ``tire-ride bag``."""
-    _add_info(add_common(sub.add_parser('info', help='topics, types, counts, duration, storage'), 'ride.yaml'))
+    # info and reindex read no parameter: no --params (given, it was taken and never read)
+    _add_info(_json_only(sub.add_parser('info', help='topics, types, counts, duration, storage')))
     _add_analyze(add_common(sub.add_parser('analyze', help="the spectral node's statistics offline",
                                            description=ANALYZE_DOC), 'ride.yaml'))
     _add_simulate(add_common(sub.add_parser('simulate', help='hybrid model over a recorded road',
@@ -328,8 +334,8 @@ def _add_offline(sub):
                              'ride.yaml'))
     _add_iri(add_common(sub.add_parser('iri', help="IRI and ISO 8608 class of the road stream (the spectral "
                                        "node's road/roughness, offline)"), 'ride.yaml'))
-    _add_reindex(add_common(sub.add_parser('reindex', help='rebuild metadata.yaml and recover truncated MCAP '
-                                           'files (a killed recording)', description=REINDEX_DOC), 'ride.yaml'))
+    _add_reindex(_json_only(sub.add_parser('reindex', help='rebuild metadata.yaml and recover truncated MCAP '
+                                           'files (a killed recording)', description=REINDEX_DOC)))
 
 
 def register(sub):

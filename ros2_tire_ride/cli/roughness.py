@@ -38,6 +38,7 @@ def _check_segments(args, start: float, end: float) -> None:
 def road_samples(args):
     """(x, z, description) of the road of the options; see the module docstring."""
     _, values = load_values(args, 'ride.yaml')
+    default_segment(args, values)
     rv = road_values(values, args)
     road, base, events, _ = build_road(rv, road_names(args))
     given_start = start_option(args)
@@ -106,9 +107,16 @@ def _segment(args) -> float:
     return float_in_range(args.segment, '--segment', 0.0, 1e5)
 
 
+def default_segment(args, values) -> None:
+    """``--segment`` not given: the file's ``roughness.segment_length`` (the spectral node's), which was
+    ignored for a fixed 100 m."""
+    if hasattr(args, 'segment') and args.segment is None:
+        args.segment = float(values['roughness.segment_length'])
+
+
 def cmd_iri(args):
-    seg = _segment(args)
     x, z, desc = road_samples(args)
+    seg = _segment(args)
     try:
         res = profile_roughness(x, z, seg)
     except ValueError as exc:
@@ -119,6 +127,8 @@ def cmd_iri(args):
 
 def cmd_bag_iri(args):
     from ..bag.roughness import bag_roughness
+    _, values = load_values(args, 'ride.yaml')
+    default_segment(args, values)
     seg = _segment(args)
     r = bag_roughness(args.bag, seg, args.topic)
     drives = [roughness_report(d, seg) for d in r['drives']]
@@ -131,7 +141,8 @@ def cmd_bag_iri(args):
 
 
 def add_segment(p):
-    p.add_argument('--segment', type=float, default=100.0, help='IRI segment length, m (default 100)')
+    p.add_argument('--segment', type=float, default=None,
+                   help='IRI segment length, m (default: roughness.segment_length of --params, 100 in ride.yaml)')
 
 
 def register(sub):

@@ -147,3 +147,14 @@ def test_output_into_a_closed_pipe_ends_quietly():
     p.stdout.close()
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == 141 and err == '', err
+
+
+def test_iri_segment_defaults_to_the_files_roughness_segment_length(capsys, tmp_path):
+    """tire-ride iri (and bag iri) ignored roughness.segment_length for a fixed 100 m."""
+    f = tmp_path / 'p.yaml'
+    f.write_text((config_dir() / 'ride.yaml').read_text().replace('segment_length: 100.0', 'segment_length: 50.0'))
+    argv = ['iri', '--road', 'none', '--events', 'bump@100:0.05:0.5', '--length', '200', '--json']
+    for extra, want in (([], 100.0), (['--params', str(f)], 50.0), (['--params', str(f), '--segment', '25'], 25.0)):
+        assert cli.main(argv + extra) == 0
+        d = json.loads(capsys.readouterr().out)
+        assert d['segment_m'] == want and len(d['segments']) == int(200 // want), (extra, d['segment_m'])
