@@ -30,12 +30,11 @@ def _check_harmonics_elements(args):
 
 
 def _eta(args) -> float:
-    """``--eta`` (s), default ``tire.eta`` of config/ride.yaml (the damped tire of the node suite)."""
+    """``--eta`` (s), default ``tire.eta`` of ``--params`` if given (it was ignored for ride.yaml's, while the
+    rest came from the file), else of config/ride.yaml (the damped tire of the node suite)."""
     from ..model.parameters import read_parameter_file, validate_value
     if args.eta is None:
-        return float(read_parameter_file(config_dir() / 'ride.yaml').values['tire.eta'])
-    if not (math.isfinite(args.eta) and args.eta >= 0):
-        raise ParameterError('--eta', f'{args.eta!r} must be a finite number >= 0 (s)')
+        return float(read_parameter_file(args.params or config_dir() / 'ride.yaml').values['tire.eta'])
     try:
         return float(validate_value('tire.eta', args.eta))
     except ParameterError as exc:
@@ -200,7 +199,8 @@ def register(sub):
     q.add_argument('--convention', choices=('physical', 'thesis'), default='physical',
                    help='one-sided G_r (physical) or the two-sided S_r of eq. (6.16) (thesis)')
     q.add_argument('--eta', type=float, default=None,
-                   help='tire damping tire.eta, s (default: that of config/ride.yaml; 0 = the thesis tire)')
+                   help='tire damping tire.eta, s (default: that of --params, else of config/ride.yaml; '
+                   '0 = the thesis tire)')
     q.add_argument('--harmonics', type=int, default=20,
                    help='Galerkin harmonics of the hybrid FRF (default 20; tire-ride response uses 40)')
     q.add_argument('--road', default='thesis', help="'thesis' (eq. 6.16) or an ISO 8608 class: C or iso8608:C")
@@ -225,5 +225,6 @@ def register(sub):
 
     q = fig_parser('comfort-spectra', 'body acceleration PSD, unweighted and ISO 2631-1 Wk-weighted')
     q.add_argument('--speeds', default='12.8,19.2,32', help='comma-separated speeds, m/s')
-    q.add_argument('--eta', type=float, default=None, help='tire damping, s (default: config/ride.yaml)')
+    q.add_argument('--eta', type=float, default=None,
+                   help='tire damping, s (default: that of --params, else of config/ride.yaml)')
     q.add_argument('--road', default='thesis', help="'thesis' (eq. 6.16) or an ISO 8608 class: C or iso8608:C")

@@ -158,3 +158,12 @@ def test_iri_segment_defaults_to_the_files_roughness_segment_length(capsys, tmp_
         assert cli.main(argv + extra) == 0
         d = json.loads(capsys.readouterr().out)
         assert d['segment_m'] == want and len(d['segments']) == int(200 // want), (extra, d['segment_m'])
+
+
+def test_plots_take_the_tire_damping_of_the_given_file(capsys, tmp_path):
+    """response-psd and comfort-spectra took tire.eta from config/ride.yaml whatever --params said."""
+    f = tmp_path / 'p.yaml'
+    f.write_text((config_dir() / 'ride.yaml').read_text().replace('eta: 1.2e-4 ', 'eta: 0.005  '))
+    for extra, want in (([], 1.2e-4), (['--params', str(f)], 0.005), (['--params', str(f), '--eta', '0'], 0.0)):
+        assert cli.main(['plot', 'response-psd', '--omega-bars', '60', '--points', '200', '--json', *extra]) == 0
+        assert json.loads(capsys.readouterr().out)['meta']['eta'] == want, extra
