@@ -911,7 +911,7 @@ COMMANDS = {
     'plot comfort-spectra': _plot('comfort-spectra', [
         float_list('--speeds', 1.0, 40.0, 0.0, None, lo_open=True, max_size=2),
         floats('--eta', 0.0, 0.01, 0.0, 0.01, lo_open=False), road_opt(False)], ['--speeds']),
-    'bag info': cmd(['bag', 'info'], [*COMMON, flag('--json'), flag('--verify')], examples=8,
+    'bag info': cmd(['bag', 'info'], [flag('--json'), flag('--verify')], examples=8,           # (no --params)
                     positional=st.one_of(missing_path(), missing_path('.mcap'), missing_path('.db3'),
                                          missing_path('.yaml'))),
 }

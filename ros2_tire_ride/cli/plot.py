@@ -7,7 +7,7 @@ from pathlib import Path
 from ..figures import FIGURES
 from ..figures.core import FigureData, render
 from ..model.modes import AXIAL_JUMPS, METHODS
-from ..model.parameters import ParameterError
+from ..model.parameters import ParameterError, validate_value
 from .common import (
     add_common,
     check_image_out,
@@ -32,7 +32,7 @@ def _check_harmonics_elements(args):
 def _eta(args) -> float:
     """``--eta`` (s), default ``tire.eta`` of ``--params`` if given (it was ignored for ride.yaml's, while the
     rest came from the file), else of config/ride.yaml (the damped tire of the node suite)."""
-    from ..model.parameters import read_parameter_file, validate_value
+    from ..model.parameters import read_parameter_file
     if args.eta is None:
         return float(read_parameter_file(args.params or config_dir() / 'ride.yaml').values['tire.eta'])
     try:
@@ -117,6 +117,10 @@ def _figure_from_args(args) -> FigureData:
         for v in speeds:
             if not (math.isfinite(v) and v > 0):
                 raise ParameterError('--speeds', f'{v!r} must be a speed > 0 m/s')
+            try:                       # the speed parameter's range (101 and 639 m/s were drawn)
+                validate_value('speed', v)
+            except ParameterError as exc:
+                raise ParameterError('--speeds', f'{str(exc).split(": ", 1)[1]} (as speed)') from None
         from ..model.road import road_model_name
         road_model_name(args.road, '--road', allow_none=False)
         return spectra.comfort_spectra_data(p, speeds, _eta(args), args.road)

@@ -38,6 +38,7 @@ def refusal(capsys, argv) -> str:
     # one sample of a_s (or an IndexError below one integration step) gave "not uncomfortable"
     (['comfort', '--duration', '0.0001', '--settle', '0'], '--duration: 0.0001 is outside the allowed range [1, 3600]'),
     (['weighting', '--name', 'Wk', '--frequencies', '1,,2'], "--frequencies: '1,,2': item 2 is empty"),
+    (['plot', 'comfort-spectra', '--speeds', '19.2,101'], '--speeds: 101.0 is outside the allowed range [0, 100] m/s'),
     (['demo', '--duration', 'nan'], '--duration: nan is outside the allowed range (0, 3600]'),
     (['demo', '--duration', '-1'], '--duration: -1.0 is outside the allowed range (0, 3600]'),
     (['demo', '--clock-rate', '-2'], '--clock-rate: -2.0 is outside the allowed range [0, 1000]'),
