@@ -302,6 +302,8 @@ def run_road(args) -> tuple[dict, dict]:
     road, base, events, psd = build_road(rv, road_names(args))
     start, span = _span(args, base, events)
     dx = float_in_range(_default_dx(base, events, span) if args.dx is None else args.dx, '--dx', 0.0, 1e3)
+    if args.dx is not None and dx > span:            # (one point, "r.m.s. 0")
+        raise ParameterError('--dx', f'{dx:g} m is longer than the {span:g} m of road shown: allowed (0, {span:g}] m')
     npts = int(math.floor(span / dx)) + 1
     if npts > 5_000_000:
         raise ParameterError('--dx', f'{dx:g} m over {span:g} m gives {npts} points (> 5e6); coarsen it')

@@ -70,7 +70,7 @@ def _figure_from_args(args) -> FigureData:
         return _estimate_figure(args)
     _, p = load_params(args)
     if name == 'ring-bifurcation':
-        ob = float_list(args.omega_bars, '--omega-bars') if args.omega_bars else None
+        ob = float_list(args.omega_bars, '--omega-bars') if args.omega_bars is not None else None
         if ob is not None:
             ob = [omega_bar_in_range(p, w, '--omega-bars') for w in ob]
         nmax = int_in_range(args.max_n, '--max-n', 0, 40)

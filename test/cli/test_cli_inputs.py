@@ -39,6 +39,8 @@ def refusal(capsys, argv) -> str:
     (['comfort', '--duration', '0.0001', '--settle', '0'], '--duration: 0.0001 is outside the allowed range [1, 3600]'),
     (['weighting', '--name', 'Wk', '--frequencies', '1,,2'], "--frequencies: '1,,2': item 2 is empty"),
     (['plot', 'comfort-spectra', '--speeds', '19.2,101'], '--speeds: 101.0 is outside the allowed range [0, 100] m/s'),
+    (['road', '--length', '10', '--dx', '1e3'], '--dx: 1000 m is longer than the 10 m of road shown'),
+    (['plot', 'ring-bifurcation', '--omega-bars', ''], '--omega-bars: need at least one value'),     # was 0:2:120
     (['demo', '--duration', 'nan'], '--duration: nan is outside the allowed range (0, 3600]'),
     (['demo', '--duration', '-1'], '--duration: -1.0 is outside the allowed range (0, 3600]'),
     (['demo', '--clock-rate', '-2'], '--clock-rate: -2.0 is outside the allowed range [0, 1000]'),
