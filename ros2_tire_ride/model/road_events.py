@@ -47,6 +47,8 @@ MIN_EVENT_RAMP_M = 1e-4
 MAX_EVENT_POSITION_M = 1e9
 #: |elevation| of a measured profile (m): above any road on earth, far below what overflows a mean square
 MAX_PROFILE_ELEVATION_M = 1e4
+#: closest samples of a measured profile (m): finer than any profiler's spacing (texture lasers: 0.5 mm)
+MIN_PROFILE_SPACING_M = 1e-4
 _PI = math.pi
 
 
@@ -575,6 +577,9 @@ def parse_profile_csv(text: str, source: str = '<text>', **kwargs) -> MeasuredPr
         if xs and vals[0] <= xs[-1]:
             raise ParameterError(where, f'distance {vals[0]:g} m is not greater than {xs[-1]:g} m on line '
                                  f'{lines[-1]}; distances must increase strictly')
+        if xs and vals[0] - xs[-1] < MIN_PROFILE_SPACING_M:   # (1e-12 m: a slope of 1e10, a_w 2e11 m/s^2)
+            raise ParameterError(where, f'distance {vals[0]:g} m is {vals[0] - xs[-1]:g} m after line {lines[-1]}: '
+                                 f'samples are at least {MIN_PROFILE_SPACING_M:g} m apart')
         xs.append(vals[0])
         zs.append(vals[1])
         lines.append(lineno)

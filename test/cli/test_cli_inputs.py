@@ -136,6 +136,8 @@ def test_profile_values_out_of_range_are_refused_with_their_line(capsys, tmp_pat
     assert f'{f}:3: elevation_m 1e+308 m is outside the allowed range [-10000, 10000] m' in err
     f.write_text('distance_m,elevation_m\n0,0\n1e12,0.01\n')
     assert f'{f}:3: distance_m 1e+12 m is outside' in refusal(capsys, ['iri', '--profile', str(f), '--json'])
+    f.write_text('distance_m,elevation_m\n0,0\n1e-12,0.01\n2,0\n')        # a_w 2e11 m/s^2, exit 0
+    assert 'samples are at least 0.0001 m apart' in refusal(capsys, ['comfort', '--profile', str(f), '--json'])
 
 
 def test_output_into_a_closed_pipe_ends_quietly():
