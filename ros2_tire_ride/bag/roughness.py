@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.integrator import block_fault
-from ..model.roughness import DEFAULT_RESAMPLE_DX, drive_starts, profile_finite, profile_roughness
+from ..model.roughness import DEFAULT_RESAMPLE_DX, INIT_LENGTH, drive_starts, profile_finite, profile_roughness
 from .errors import BagError
 from .reader import BagReader
 from .typestore import ROAD_TOPIC, ROAD_TYPE
@@ -70,10 +70,14 @@ def bag_roughness(path, segment_m: float = 100.0, topic: str | None = None, dx: 
         raise BagError(path, f'{name}: no finite road samples')
     out = []
     for x, z in drives:
-        if x.size < 2:
+        if x.size < 2 or x[-1] - x[0] < INIT_LENGTH:     # as the node's meter: no IRI of a drive that short
             continue
         try:
             out.append(profile_roughness(x, z, segment_m, resample_dx=dx, force_resample=True))
         except ValueError as exc:
             raise BagError(path, f'{name}: {exc}') from None
+    if not out:
+        raise BagError(path, f'{name}: no drive of at least {INIT_LENGTH:g} m (the IRI starts the golden car on '
+                       f'its first {INIT_LENGTH:g} m); the longest is '
+                       f'{max(float(x[-1] - x[0]) if x.size else 0.0 for x, _ in drives):.3g} m')
     return {'topic': name, 'drives': out}

@@ -62,6 +62,12 @@ def road_samples(args):
     if n > MAX_SAMPLES:
         raise ParameterError('--length', f'{end - start:g} m at --dx {dx:g} m is {n} samples (> {MAX_SAMPLES:.0e})')
     _check_segments(args, start, end)
+    # a span with none of the road the user gave (IRI 0 of flat road, without a word): refused
+    if base is not None and getattr(base, 'mode', None) == 'stop' and (start >= base.end_m or end <= base.start_m):
+        raise ParameterError('--start', f'{start:g}..{end:g} m lies outside the profile {base.start_m:g}..'
+                             f'{base.end_m:g} m (flat road at its end elevations there)')
+    if base is None and events and not any(e.position_m < end and e.end_m > start for e in events):
+        raise ParameterError('--start', f'{start:g}..{end:g} m holds none of the events (--road none: flat road)')
     x = start + dx * np.arange(n)
     z, _ = road.evaluate(x)
     desc = road_description(base, rv)

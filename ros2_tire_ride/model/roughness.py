@@ -532,6 +532,9 @@ def profile_roughness(x, z, segment_m: float = 100.0, resample_dx: float | None 
         k = int(np.argmax(d <= 0)) + 1
         raise ValueError(f'x: distance {x[k]:g} m (index {k}) is not greater than the previous '
                          f'{x[k - 1]:g} m; distances must increase strictly')
+    if x[-1] - x[0] < INIT_LENGTH:            # (a 1-m profile was rated IRI 0)
+        raise ValueError(f'the profile spans {x[-1] - x[0]:g} m; the IRI needs at least {INIT_LENGTH:g} m '
+                         '(the golden car starts on its first 11 m, ASTM E1926)')
     mean_dx = (x[-1] - x[0]) / (x.size - 1)
     resampled = None
     if force_resample or (d.max() - d.min()) > _UNIFORM_RTOL * mean_dx:

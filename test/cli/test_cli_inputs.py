@@ -140,6 +140,20 @@ def test_profile_values_out_of_range_are_refused_with_their_line(capsys, tmp_pat
     assert 'samples are at least 0.0001 m apart' in refusal(capsys, ['comfort', '--profile', str(f), '--json'])
 
 
+def test_iri_of_no_road_is_refused(capsys, tmp_path):
+    """IRI 0 of flat road was reported for a span outside the profile, a span with none of the events, and a
+    profile shorter than the golden car's 11-m start."""
+    profile = str(config_dir() / 'example_profile.csv')
+    err = refusal(capsys, ['iri', '--profile', profile, '--start', '100', '--length', '10', '--json'])
+    assert '--start: 100..110 m lies outside the profile 0..50 m' in err
+    err = refusal(capsys, ['iri', '--road', 'none', '--events', 'bump@5:0.05:0.5', '--start', '1000', '--length',
+                           '10', '--json'])
+    assert 'holds none of the events' in err
+    f = tmp_path / 'p.csv'
+    f.write_text('distance_m,elevation_m\n0,0\n1,0\n')
+    assert 'the IRI needs at least 11 m' in refusal(capsys, ['iri', '--profile', str(f), '--json'])
+
+
 def test_output_into_a_closed_pipe_ends_quietly():
     """`tire-ride ... | head`: exit 141 (SIGPIPE's status) and nothing on stderr, not a BrokenPipeError
     traceback (the output, 2 MB, is far beyond a pipe's buffer)."""
