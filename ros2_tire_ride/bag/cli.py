@@ -18,7 +18,7 @@ import math
 import sys
 from pathlib import Path
 
-from ..cli.common import add_common, check_image_out, load_values, print_json
+from ..cli.common import add_common, check_image_out, load_values, path_arg, print_json
 from ..model.parameters import ParameterError
 from .errors import BagError
 
@@ -82,7 +82,10 @@ def cmd_analyze(args):
     _, values = load_values(args, 'ride.yaml')
     if args.window is not None:
         from ..model.parameters import validate_value
-        validate_value('spectral.window', args.window)
+        try:
+            validate_value('spectral.window', args.window)
+        except ParameterError as exc:     # under the option's name (it was refused as spectral.window)
+            raise ParameterError('--window', f'{str(exc).split(": ", 1)[1]} (as spectral.window)') from None
     a = analyze_bag(args.bag, values, topic=args.topic, window=args.window, end=args.end,
                     predict=not args.no_predict)
     if plot is not None:
@@ -275,7 +278,7 @@ def _add_analyze(p):
     p.add_argument('--topic', help='RideState topic (default: the one ending in ride/state)')
     p.add_argument('--window', type=float, help='window s (default: spectral.window of --params)')
     p.add_argument('--end', type=float, help='the window ending at END s (default: at the last sample)')
-    p.add_argument('--plot', type=Path, metavar='FILE.png',
+    p.add_argument('--plot', type=path_arg, metavar='FILE.png',
                    help='write time histories and spectra (.png, .svg or .pdf)')
     p.add_argument('--no-predict', action='store_true', help='skip the frequency-domain prediction')
     p.add_argument('--spectra', action='store_true', help='with --json: include the full spectra')
@@ -284,7 +287,7 @@ def _add_analyze(p):
 
 def _add_simulate(p):
     p.add_argument('road_bag', help='bag with road/profile (RoadProfile)')
-    p.add_argument('--out', required=True, type=Path, help='output bag directory (must not exist)')
+    p.add_argument('--out', required=True, type=path_arg, help='output bag directory (must not exist)')
     p.add_argument('--topic', help='RoadProfile topic (default: the one ending in road/profile)')
     p.add_argument('-s', '--storage', choices=('mcap', 'sqlite3'), default='mcap')
     p.add_argument('--distro', choices=('kilted', 'jazzy', 'rolling', 'iron', 'humble'), default=None,
@@ -296,7 +299,7 @@ def _add_simulate(p):
 
 def _add_estimate(p):
     add_estimate_options(p)
-    p.add_argument('--plot', type=Path, metavar='FILE.png',
+    p.add_argument('--plot', type=path_arg, metavar='FILE.png',
                    help='write T_z_lp and the road, estimate +- 2 std and truth (.png, .svg or .pdf)')
     p.add_argument('--series', action='store_true', help='with --json: include every estimate')
     p.set_defaults(func=cmd_estimate)
@@ -410,7 +413,7 @@ def build_ride_bag_parser():
     p.add_argument('--topics', nargs='+', default=[], metavar='TOPIC', help='topics to record')
     p.add_argument('-a', '--all', action='store_true', help='record every topic discovered')
     p.add_argument('--include-hidden-topics', action='store_true', help='with --all: hidden topics too')
-    p.add_argument('-o', '--output', type=Path, help='bag directory (default: rosbag2_<date>)')
+    p.add_argument('-o', '--output', type=path_arg, help='bag directory (default: rosbag2_<date>)')
     p.add_argument('-s', '--storage', choices=('mcap', 'sqlite3'), default='mcap')
     p.add_argument('--distro', choices=('kilted', 'jazzy', 'rolling', 'iron', 'humble'), default=None,
                    help='reader to target: humble/iron write metadata version 8, the others 9 (default: the '

@@ -18,12 +18,11 @@ ISO 8608 class lines (:func:`~ros2_tire_ride.model.road.road_psd_estimate`);
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
 from ..model.parameters import ParameterError, validate_value
-from .common import add_common, check_image_out, float_in_range, load_values, print_json, to_jsonable
+from .common import add_common, check_image_out, float_in_range, load_values, path_arg, print_json, to_jsonable
 
 __all__ = ['register', 'run_comfort', 'run_road', 'road_options', 'road_values', 'build_road', 'road_description']
 
@@ -406,7 +405,7 @@ def road_options(p):
                    help='discrete events kind@position:height:length[:ramp],... (m), kinds bump, pothole, '
                         "cleat, step; e.g. bump@50:0.05:0.5,pothole@120:-0.04:0.8; default: road.events, '' "
                         'for none')
-    p.add_argument('--profile', type=Path, default=None,
+    p.add_argument('--profile', type=path_arg, default=None,
                    help='measured profile CSV (docs/road_profile_csv.md); replaces the random road; '
                         'default: road.profile_csv')
     p.add_argument('--profile-mode', choices=('stop', 'loop'), default=None,
@@ -438,5 +437,5 @@ def register(sub):
     p.add_argument('--start', type=float, default=None, help='first distance shown, m')
     p.add_argument('--length', type=float, default=None, help='distance span shown, m')
     p.add_argument('--dx', type=float, default=None, help='sample spacing of the elevation plot, m')
-    p.add_argument('--out', type=Path, default=None, help='write a PNG figure')
+    p.add_argument('--out', type=path_arg, default=None, help='write a PNG figure')
     p.set_defaults(func=cmd_road)

@@ -7,6 +7,7 @@ turns it into one line on stderr and exit status 2.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -39,13 +40,20 @@ def config_dir() -> Path:
         return Path(sys.prefix) / 'share' / 'ros2_tire_ride' / 'config'
 
 
+def path_arg(text: str) -> Path:
+    """A path option: an empty one is refused (``Path('')`` is '.', and the errors named '.')."""
+    if not str(text).strip():
+        raise argparse.ArgumentTypeError('an empty path; give a file or directory name')
+    return Path(text)
+
+
 def add_common(p, default_file: str = 'thesis.yaml', params_required: bool = False):
     """Add ``--params``, ``--strict`` and ``--json`` to the parser ``p`` (returned)."""
     p.set_defaults(params_default=default_file)
     if params_required:                 # checked by the command, which says why it is needed
-        p.add_argument('--params', type=Path, help='parameter YAML (required)')
+        p.add_argument('--params', type=path_arg, help='parameter YAML (required)')
     else:
-        p.add_argument('--params', type=Path, help=f'parameter YAML (default: config/{default_file})')
+        p.add_argument('--params', type=path_arg, help=f'parameter YAML (default: config/{default_file})')
     p.add_argument('--strict', action='store_true',
                    help='refuse a parameter file that leaves a parameter to its default')
     p.add_argument('--json', action='store_true', help='machine-readable output')

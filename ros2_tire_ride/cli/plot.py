@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 from ..figures import FIGURES
 from ..figures.core import FigureData, render
@@ -17,6 +16,7 @@ from .common import (
     int_in_range,
     load_params,
     omega_bar_in_range,
+    path_arg,
     print_json,
 )
 from .modes import ELEMENTS_RANGE
@@ -152,7 +152,7 @@ def register(sub):
 
     def fig_parser(name, help_text, params='thesis.yaml'):
         q = add_common(figs.add_parser(name, help=help_text, description=help_text), params)
-        q.add_argument('--out', type=Path, default=None,
+        q.add_argument('--out', type=path_arg, default=None,
                        help='image file to write (.png, .svg, .pdf), in an existing directory')
         q.add_argument('--dpi', type=int, default=110)
         q.set_defaults(func=cmd_plot)

@@ -587,7 +587,7 @@ def test_unknown_type_and_wrong_topics(tmp_path, good_bag):
     _fails(run_main('simulate', str(good_bag), '--params', str(CONFIG), '--out', str(good_bag)), 'exists already')
     _fails(run_main('analyze', str(good_bag), '--topic', '/road/profile', tire_ride=True),
            'type ros2_tire_ride_msgs/msg/RoadProfile, not ros2_tire_ride_msgs/msg/RideState')
-    _fails(run_main('analyze', str(good_bag), '--window', '-1', tire_ride=True), 'spectral.window')
+    _fails(run_main('analyze', str(good_bag), '--window', '-1', tire_ride=True), '--window: -1.0', 'spectral.window')
     _fails(run_main('analyze', str(good_bag), '--end', '0.5'), 'no /ride/state sample')
     _fails(run_main('analyze', str(good_bag), '--spectra', tire_ride=True), '--spectra', 'give --json too')
     band = tmp_path / 'band.yaml'

@@ -154,6 +154,15 @@ def test_iri_of_no_road_is_refused(capsys, tmp_path):
     assert 'the IRI needs at least 11 m' in refusal(capsys, ['iri', '--profile', str(f), '--json'])
 
 
+@pytest.mark.parametrize('argv', [['ring', '--n', '2', '--params', ''], ['road', '--profile', ''],
+                                  ['plot', 'campbell', '--out', '']])
+def test_an_empty_path_is_refused_as_such(capsys, argv):
+    """Path('') is '.': the errors said '.: cannot read parameter file: Is a directory'."""
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2 and ': an empty path; give a file or directory name' in capsys.readouterr().err
+
+
 def test_output_into_a_closed_pipe_ends_quietly():
     """`tire-ride ... | head`: exit 141 (SIGPIPE's status) and nothing on stderr, not a BrokenPipeError
     traceback (the output, 2 MB, is far beyond a pipe's buffer)."""
