@@ -70,6 +70,13 @@ def road_values(values: dict, args) -> dict:
         out['road.profile_mode'] = args.profile_mode
     if getattr(args, 'interpolation', None) is not None:
         out['road.profile_interpolation'] = args.interpolation
+    # an option of a road that is not driven is refused, not ignored
+    for opt in ('profile_mode', 'interpolation'):
+        if getattr(args, opt, None) is not None and not out['road.profile_csv']:
+            raise ParameterError('--' + opt.replace('_', '-'), 'applies to a measured profile (--profile or '
+                                 'road.profile_csv)')
+    if getattr(args, 'seed', None) is not None and (out['road.profile_csv'] or out['road.model'] == 'none'):
+        raise ParameterError('--seed', 'applies to a synthesized road (--road other than none, no profile)')
     return out
 
 

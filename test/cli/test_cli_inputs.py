@@ -41,6 +41,9 @@ def refusal(capsys, argv) -> str:
     (['plot', 'comfort-spectra', '--speeds', '19.2,101'], '--speeds: 101.0 is outside the allowed range [0, 100] m/s'),
     (['road', '--length', '10', '--dx', '1e3'], '--dx: 1000 m is longer than the 10 m of road shown'),
     (['plot', 'ring-bifurcation', '--omega-bars', ''], '--omega-bars: need at least one value'),     # was 0:2:120
+    # options of a road that is not driven (they were ignored)
+    (['road', '--profile-mode', 'loop', '--length', '10'], '--profile-mode: applies to a measured profile'),
+    (['road', '--seed', '5', '--road', 'none', '--events', 'bump@5:0.05:0.5'], '--seed: applies to a synthesized'),
     (['demo', '--duration', 'nan'], '--duration: nan is outside the allowed range (0, 3600]'),
     (['demo', '--duration', '-1'], '--duration: -1.0 is outside the allowed range (0, 3600]'),
     (['demo', '--clock-rate', '-2'], '--clock-rate: -2.0 is outside the allowed range [0, 1000]'),
