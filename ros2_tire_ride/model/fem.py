@@ -346,11 +346,16 @@ def _solve_lowest(model: FEModel, n_modes: int, vectors: bool):
     M, G, K = model.M, model.G, model.K
     n = M.shape[0]
     k = min(2 * n_modes + 8, 2 * n - 2)
+    # ARPACK's own start vector comes from a generator whose state runs on from call to call: the modes
+    # (and their last digits) depended on what the process had solved before, and the test of their
+    # residuals failed in one run of the whole suite (1.05e-9 against 1e-9).  A fixed start, not a
+    # symmetric one (the ring's antisymmetric modes are orthogonal to ones).
+    v0 = np.random.default_rng(0).standard_normal(2 * n)
     if not np.any(G):
         ks = min(n_modes + 4, n - 2)
         # shift -1 s^-2 lies below every omega^2 >= 0: K + M is SPD
         w2, X = spla.eigsh(sp.csc_matrix(K), k=ks, M=sp.csc_matrix(M), sigma=-1.0, which='LM',
-                           tol=0.0, return_eigenvectors=True)
+                           tol=0.0, return_eigenvectors=True, v0=v0[:n])
         lam = np.sqrt(w2.astype(complex)) * 1j
         lam = np.concatenate([lam, -lam])
         X = np.concatenate([X, X], axis=1).astype(complex) if vectors else None
@@ -363,7 +368,7 @@ def _solve_lowest(model: FEModel, n_modes: int, vectors: bool):
         return np.concatenate([-lu.solve(Ms @ y2 + Gs @ y1), y1])
 
     A = spla.LinearOperator((2 * n, 2 * n), matvec=op, dtype=float)
-    mu, Z = spla.eigs(A, k=k, which='LM', tol=0.0, ncv=min(2 * n, max(2 * k + 1, 40)),
+    mu, Z = spla.eigs(A, k=k, which='LM', tol=0.0, ncv=min(2 * n, max(2 * k + 1, 40)), v0=v0,
                       return_eigenvectors=True)
     lam = 1.0 / mu
     if np.count_nonzero(lam.imag > 0) < n_modes:       # pragma: no cover - safety net

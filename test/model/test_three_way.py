@@ -206,9 +206,12 @@ def test_exact_modes_satisfy_their_boundary_conditions(omega_bar):
 
 @pytest.mark.parametrize('omega_bar', [0.0, 100.0])
 def test_fem_modes_solve_their_eigenproblem(omega_bar):
-    """(lambda^2 M + lambda G + K) q = 0 with lambda = j omega: <= 2e-10 at rest (eigsh), <= 2.4e-8
-    at omega_bar = 100 (eigs on the linearised gyroscopic pencil); tolerance 1e-9 / 1e-6."""
-    tol = 1e-9 if omega_bar == 0 else 1e-6
+    """(lambda^2 M + lambda G + K) q = 0 with lambda = j omega, relative to |K q|: at rest (eigsh) 3e-11 to
+    9.6e-10 over eight start vectors (7.9e-10 with the one fem uses), at omega_bar = 100 (eigs on the
+    linearised gyroscopic pencil) 1.0e-8; tolerance 1e-8 / 1e-6, ten times the worst seen (a 1e-9 bound
+    failed once in a full run, when the start vector still came from ARPACK's running generator), while
+    a wrong pair leaves a residual of order 1."""
+    tol = 1e-8 if omega_bar == 0 else 1e-6
     model = cached(('fem-model', omega_bar), lambda: fem.assemble(params(omega_bar), 144))
     ms = fem.mode_shapes(model, n_modes=5)
     for i, w in enumerate(ms.omega):
