@@ -106,17 +106,19 @@ def test_events_and_profile_through_parameters(road_node, tmp_path):
     r = set_parameter(probe, client, 'road.profile_csv', str(tmp_path / 'missing.csv'))
     assert not r.successful and 'missing.csv' in r.reason
     from rclpy.parameter import Parameter
-    # events ahead of the drive (60 m: 3 s at this speed, for the change to take), with a marker speed in
-    # one atomic set: the blocks at that speed are those built after the change (how many old blocks are
-    # still on their way when the reply comes depends on the machine)
+    # events ahead of the drive (200 m: 10 s at 19.2 m/s for the change to take, however slow the parameter
+    # service), with a marker speed in one atomic set: the blocks at that speed are those built after the
+    # change (how many old blocks are still on their way when the reply comes depends on the machine); the
+    # marker is fast, so the drive reaches the events soon after
+    assert probe.spin_until(lambda: msgs, 60.0), proc.output()
     d = msgs[-1].distance[-1]
-    bump, pothole = d + 60.0, d + 75.0
+    bump, pothole = d + 200.0, d + 215.0
     spec = f'bump@{bump:.3f}:0.05:2.0,pothole@{pothole:.3f}:-0.04:1.0'
-    marker = 19.3
+    marker = 60.0
     fut = client.set_parameters_atomically([Parameter('road.events', value=spec), Parameter('speed', value=marker)])
     res = probe.wait_future(fut).result
     assert res.successful, res.reason
-    assert probe.spin_until(lambda: msgs[-1].speed == marker and msgs[-1].distance[-1] > pothole + 2.0, 30.0)
+    assert probe.spin_until(lambda: msgs[-1].speed == marker and msgs[-1].distance[-1] > pothole + 2.0, 60.0)
     values = load_parameter_file(CONFIG)
     plain = road_from_values(values)
     values['road.events'] = spec
