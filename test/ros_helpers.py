@@ -120,12 +120,20 @@ class Probe:
             self._step(step)
         return cond()
 
-    def wait_future(self, fut, timeout=60.0):
-        # (a bound on a hang, not on speed: on one core beside a busy loop a node just started took more than
-        # 10 s to answer its first parameter call)
-        ok = self.spin_until(fut.done, timeout)
-        assert ok, 'service call timed out'
-        return fut.result()
+    def call(self, send, timeout=120.0, resend_s=10.0):
+        """The answer to a service call ``send()`` (which returns its future), sent again every ``resend_s``
+        until one is answered: a node's parameter services are up before it spins, and a request sent as
+        the server matches the client can go unanswered (its reply writer may not know the client's reader
+        yet): Jazzy's CI run once waited 60 s for a first get.  ``timeout`` only bounds a hang; the calls
+        here are idempotent (gets, and sets of one value)."""
+        futs = [send()]
+        t_end = time.monotonic() + timeout
+        while not any(f.done() for f in futs):
+            left = t_end - time.monotonic()
+            assert left > 0, f'service call timed out ({len(futs)} requests in {timeout:g} s)'
+            if not self.spin_until(lambda: any(f.done() for f in futs), min(resend_s, left)):
+                futs.append(send())
+        return next(f for f in futs if f.done()).result()
 
     def destroy(self):
         if self.reporter is not None:
@@ -144,11 +152,9 @@ def parameter_client(probe: Probe, node_name: str):
 def set_parameter(probe: Probe, client, name, value):
     """Set one parameter; return the SetParametersResult."""
     from rclpy.parameter import Parameter
-    fut = client.set_parameters([Parameter(name, value=value)])
-    return probe.wait_future(fut).results[0]
+    return probe.call(lambda: client.set_parameters([Parameter(name, value=value)])).results[0]
 
 
 def get_parameter(probe: Probe, client, name):
     from rclpy.parameter import parameter_value_to_python
-    fut = client.get_parameters([name])
-    return parameter_value_to_python(probe.wait_future(fut).values[0])
+    return parameter_value_to_python(probe.call(lambda: client.get_parameters([name])).values[0])

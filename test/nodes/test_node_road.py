@@ -42,8 +42,8 @@ def road_node(ros):
 def test_parameters_declared_with_descriptors_and_refusals(road_node):
     proc, probe, msgs = road_node
     client = parameter_client(probe, 'road_profile_publisher')
-    fut = client.describe_parameters(['speed', 'road.model', 'road.sample_rate', 'publish_clock'])
-    desc = {d.name: d for d in probe.wait_future(fut).descriptors}
+    desc = {d.name: d for d in probe.call(lambda: client.describe_parameters(
+        ['speed', 'road.model', 'road.sample_rate', 'publish_clock'])).descriptors}
     assert 'm/s' in desc['speed'].description
     r = desc['speed'].floating_point_range[0]
     assert (r.from_value, r.to_value) == (0.0, 100.0)
@@ -115,8 +115,8 @@ def test_events_and_profile_through_parameters(road_node, tmp_path):
     bump, pothole = d + 200.0, d + 215.0
     spec = f'bump@{bump:.3f}:0.05:2.0,pothole@{pothole:.3f}:-0.04:1.0'
     marker = 60.0
-    fut = client.set_parameters_atomically([Parameter('road.events', value=spec), Parameter('speed', value=marker)])
-    res = probe.wait_future(fut).result
+    res = probe.call(lambda: client.set_parameters_atomically([Parameter('road.events', value=spec),
+                                                               Parameter('speed', value=marker)])).result
     assert res.successful, res.reason
     assert probe.spin_until(lambda: msgs[-1].speed == marker and msgs[-1].distance[-1] > pothole + 2.0, 60.0)
     values = load_parameter_file(CONFIG)
