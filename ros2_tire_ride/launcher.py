@@ -17,8 +17,9 @@ estimate`` prints them), then the input counters of every node; it exits
 non-zero if any sample was lost, dropped or bridged, since the numbers would
 then not mean what they say.  If a node fails, every child is stopped and
 the failing node's last log lines are printed.  With ``record`` a bag
-recorder (``ride_bag record --use-sim-time``, one more lockstep consumer, so
-it loses nothing) records the suite's topics: the drive, its truth and the
+recorder (``ride_bag record --use-sim-time``, one more lockstep consumer
+that joins once it has matched every node's publishers, so it loses
+nothing) records the suite's topics: the drive, its truth and the
 observer's live estimates, what ``tire-ride plot estimate`` draws.
 
 DDS stays on loopback: the launcher sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
@@ -82,6 +83,36 @@ def executable(name: str) -> str:
     return found
 
 
+def suite_publishers(values, observer: bool) -> dict:
+    """Topic -> how many of the suite's nodes publish it, on parameter ``values`` (with the observer or
+    not): what the suite's recorder waits to have matched before it joins the lockstep.  A recorder that
+    joins before it has discovered a slow-starting node misses that node's first messages; the lockstep's
+    settling second (``SETTLE_S``) only makes that unlikely."""
+    from .model.sensors import simulated_sensors
+    from .topics import (
+        ACCEL_TOPIC,
+        COMFORT_TOPIC,
+        ESTIMATE_TOPIC,
+        ESTIMATED_FORCE_TOPIC,
+        ESTIMATED_ROAD_TOPIC,
+        FORCE_TOPIC,
+        ROAD_TOPIC,
+        ROUGHNESS_TOPIC,
+        SENSOR_TOPICS,
+        SPECTRUM_TOPIC,
+        STATE_TOPIC,
+        STATS_TOPIC,
+    )
+    pubs = {ROAD_TOPIC: 1, '/clock': 1,                                                  # the road publisher
+            STATE_TOPIC: 1, FORCE_TOPIC: 1, ACCEL_TOPIC: 1,                               # the hybrid node
+            **{SENSOR_TOPICS[s]: 1 for s in simulated_sensors(values)},
+            STATS_TOPIC: 1, SPECTRUM_TOPIC: 1, COMFORT_TOPIC: 1, ROUGHNESS_TOPIC: 1}      # the spectral node
+    if observer:
+        pubs.update({ESTIMATE_TOPIC: 1, ESTIMATED_FORCE_TOPIC: 1, ESTIMATED_ROAD_TOPIC: 1})
+    pubs['/diagnostics'] = 3 if observer else 2          # the hybrid, spectral and observer nodes
+    return pubs
+
+
 def node_commands(params_file, clock_rate: float, extra: dict | None = None, end_time: float = 0.0,
                   consumers: int = 2, observer: bool = False, record=None) -> dict:
     """Command lines of the nodes (name -> argv; ride_observer_node with ``observer``, the bag recorder
@@ -104,7 +135,11 @@ def node_commands(params_file, clock_rate: float, extra: dict | None = None, end
     if observer:
         cmds[OBSERVER] = [executable(OBSERVER), *base, '-p', 'use_sim_time:=true']
     if record is not None:
-        cmds[RECORDER] = [executable(RECORDER), 'record', '--use-sim-time', '-o', str(record)]
+        from .model.parameters import load_parameter_file
+        values = {**load_parameter_file(params_file), **extra.get('hybrid_model_node', {})}
+        cmds[RECORDER] = [executable(RECORDER), 'record', '--use-sim-time', '-o', str(record),
+                          '--wait-for-publishers',
+                          *(f'{t}:{n}' for t, n in suite_publishers(values, observer).items())]
     for name, overrides in extra.items():
         for k, v in overrides.items():
             cmds[name] += ['-p', f'{name}:{k}:={v}']
@@ -401,11 +436,13 @@ def _check_recording(path, suite, got, end_ns: int, cutoff_ns: int | None, log) 
                 if upto is None:
                     continue
                 name = '/' + topic                    # (the recorder in the root namespace resolves it so)
-                have = sum(1 for _, m in bag.read(name) if stamp_ns(m.header.stamp) <= upto) \
-                    if name in counts else 0
-                want = sum(1 for m in msgs if _stamp(m) <= upto)
-                if have < want:
-                    lossy.append(f'bag: {name} has {have} of the {want} messages the demo took')
+                have = {stamp_ns(m.header.stamp) for _, m in bag.read(name)} if name in counts else set()
+                want = {_stamp(m) for m in msgs if _stamp(m) <= upto}
+                missing = sorted(want - have)
+                if missing:
+                    lossy.append(f'bag: {name} has {len(want) - len(missing)} of the {len(want)} messages the '
+                                 f'demo took (missing {len(missing)} stamped {missing[0] * 1e-9:.3f} to '
+                                 f'{missing[-1] * 1e-9:.3f} s)')
     except BagError as exc:
         return [f'bag: {exc}']
     log(f'bag {path}: {sum(counts.values())} messages (' + ', '.join(f'{t} {n}' for t, n in counts.items())

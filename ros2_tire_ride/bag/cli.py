@@ -403,6 +403,26 @@ def _custom_data(items):
     return out
 
 
+#: --wait-for-publishers: most publishers of one topic waited for
+MAX_PUBLISHERS = 1000
+
+
+def _publisher_counts(items) -> dict:
+    """``TOPIC[:N]`` items -> {topic: N} (N defaults to 1)."""
+    out = {}
+    for item in items:
+        topic, sep, count = item.rpartition(':') if ':' in item else (item, '', '1')
+        if not topic:
+            raise BagError(None, f'--wait-for-publishers {item!r}: expected TOPIC or TOPIC:N')
+        if not (count.isdigit() and 1 <= int(count) <= MAX_PUBLISHERS):
+            raise BagError(None, f'--wait-for-publishers {item!r}: N must be a whole number in '
+                           f'[1, {MAX_PUBLISHERS}]')
+        if topic in out:
+            raise BagError(None, f'--wait-for-publishers: {topic!r} given twice')
+        out[topic] = int(count)
+    return out
+
+
 def build_ride_bag_parser():
     ap = argparse.ArgumentParser(prog='ride_bag', description='Record, play, inspect, analyse and simulate '
                                  'rosbag2 bags of the ros2_tire_ride suite.')
@@ -426,6 +446,9 @@ def build_ride_bag_parser():
                    help='stop after this many wall seconds (0: until a signal)')
     p.add_argument('--max-total-size', type=int, default=0, help='stop after this many bytes of messages')
     p.add_argument('--use-sim-time', action='store_true', help='stamp messages with /clock')
+    p.add_argument('--wait-for-publishers', nargs='+', default=[], metavar='TOPIC[:N]',
+                   help='with --use-sim-time: join the lockstep only once each TOPIC has N publishers matched '
+                        '(default 1), so the clock does not start before the recorder knows every node')
     p.add_argument('--node-name', default='ride_bag_recorder')
     p.add_argument('--qos-depth', type=int, default=10000,
                    help='subscription depth (>= 100): messages held while the recorder is busy')
@@ -465,6 +488,13 @@ def cmd_record(args):
     args.topics = list(args.topics_pos) + list(args.topics)
     if args.topics and args.all:
         raise BagError(None, 'give topics or --all, not both')
+    if args.include_hidden_topics and not args.all:
+        raise BagError(None, '--include-hidden-topics applies to --all only (named topics are recorded '
+                       'hidden or not)')
+    args.wait_for_publishers = _publisher_counts(args.wait_for_publishers)
+    if args.wait_for_publishers and not args.use_sim_time:
+        raise BagError(None, '--wait-for-publishers needs --use-sim-time: it holds the recorder out of the '
+                       "lockstep, and only a simulated clock's source waits for the recorder")
     if args.qos_depth < 100:
         raise BagError(None, f'--qos-depth {args.qos_depth} is below 100 (bursts would be lost)')
     if args.max_bag_size != 0 and not MIN_SPLIT_BYTES <= args.max_bag_size:

@@ -16,7 +16,9 @@ bag's metadata, for the player.
 
 With ``--use-sim-time`` the recorder is a lockstep consumer
 (:mod:`ros2_tire_ride.nodes.lockstep`): it joins once its subscriptions have
-matched the publishers it knows, and reports as progress the last ``/clock``
+matched the publishers it knows (and those ``--wait-for-publishers`` names:
+a node it has not discovered yet would otherwise start unrecorded), and
+reports as progress the last ``/clock``
 it has written (it records ``/clock`` for that even when not asked to), so a
 clock source in lockstep never overruns its queues.
 
@@ -116,9 +118,8 @@ class BagRecorder:
         self._warned = set()
         self.lockstep = None
         if self.sim:                  # a consumer of the simulated clock: the clock's source waits for it
-            from ..nodes.lockstep import LockstepReporter, unmatched
-            self.lockstep = LockstepReporter(self.node, lambda: unmatched(
-                self.node, [s for s in self.subs.values() if s is not None], need_publisher=False))
+            from ..nodes.lockstep import LockstepReporter
+            self.lockstep = LockstepReporter(self.node, self._unready)
         self._clock_topic = self._resolve('/clock')
         suite = {self._resolve(t): ty for t, ty in SUITE_TOPICS.items()}
         self._streams = {self._resolve(t) for t in STREAM_TOPICS}
@@ -130,6 +131,12 @@ class BagRecorder:
             self.wanted = suite
         if self.sim and not opts.all and self._clock_topic not in self.wanted:
             self.wanted[self._clock_topic] = suite[self._clock_topic]      # its measure of progress
+        self.await_publishers = {self._resolve(t, '--wait-for-publishers'): n
+                                 for t, n in getattr(opts, 'wait_for_publishers', {}).items()}
+        for topic in self.await_publishers:
+            if not opts.all and topic not in self.wanted:
+                raise BagError(None, f'--wait-for-publishers {topic}: not a recorded topic (recorded: '
+                               f'{", ".join(sorted(self.wanted))})')
         for topic, typ in self.wanted.items():
             if typ is not None:
                 self._subscribe(topic, typ)
@@ -140,12 +147,23 @@ class BagRecorder:
         if self.discovery is not None:
             self._discover()
 
+    def _unready(self) -> str | None:
+        """What keeps the recorder out of the lockstep (None: nothing): a --wait-for-publishers topic short
+        of its publishers, or a publisher it knows of not matched yet."""
+        from ..nodes.lockstep import unmatched
+        for topic, n in self.await_publishers.items():
+            sub = self.subs.get(topic)
+            matched = 0 if sub is None else sub.get_publisher_count()
+            if matched < n:
+                return f'{topic}: {matched} of {n} publishers matched (--wait-for-publishers)'
+        return unmatched(self.node, [s for s in self.subs.values() if s is not None], need_publisher=False)
+
     # ---- topics
-    def _resolve(self, topic: str) -> str:
+    def _resolve(self, topic: str, option: str = '') -> str:
         try:
             return self.node.resolve_topic_name(topic)
         except Exception:  # noqa: BLE001 - invalid name
-            raise BagError(None, f'invalid topic name {topic!r}') from None
+            raise BagError(None, f'{option}{": " if option else ""}invalid topic name {topic!r}') from None
 
     def _qos_for(self, topic: str):
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

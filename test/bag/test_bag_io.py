@@ -572,6 +572,18 @@ def test_record_refusals_leave_nothing_behind(tmp_path):
            'metadata version 9: humble reads version 8 at most')
     r = run_cli('record', '-o', str(out), '-d', '1e308', '/road/profile')
     assert r.returncode == 2 and 'allowed [0, 1e+07] s' in r.stderr and 'Traceback' not in r.stderr, r.stderr
+    _fails(run_cli('record', '-o', str(out), '--include-hidden-topics', '/road/profile'),      # was ignored
+           '--include-hidden-topics applies to --all only')
+    # the suite's recorder waits for the nodes' publishers before it joins the lockstep (launcher.Suite)
+    _fails(run_cli('record', '-o', str(out), '--wait-for-publishers', '/road/profile', '--topics', '/road/profile'),
+           '--wait-for-publishers needs --use-sim-time')
+    for item, needle in (('/road/profile:0', 'N must be a whole number in [1, 1000]'),
+                         ('/road/profile:2 /road/profile', "'/road/profile' given twice"),
+                         ('/road/profile:x', 'N must be a whole number'), (':2', 'expected TOPIC or TOPIC:N'),
+                         ('/ride/state', '/ride/state: not a recorded topic (recorded: /clock, /road/profile)'),
+                         ('bad-name', "--wait-for-publishers: invalid topic name 'bad-name'")):
+        _fails(run_cli('record', '-o', str(out), '--use-sim-time', '--topics', '/road/profile',
+                       '--wait-for-publishers', *item.split()), needle)
     assert not out.exists()
 
 

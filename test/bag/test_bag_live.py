@@ -60,14 +60,12 @@ def live(tmp_path_factory):
     bag = d / 'live'
     procs = {}
     try:
-        procs['rec'] = Proc(ride_bag_cmd('record', '-o', bag, '--use-sim-time'), d / 'rec.log')
+        # the recorder joins the lockstep once it has matched the nodes' outputs, as the suite's does
+        procs['rec'] = Proc(ride_bag_cmd('record', '-o', bag, '--use-sim-time', '--wait-for-publishers',
+                                         '/ride/state', '/ride/statistics'), d / 'rec.log')
         procs['spectral'] = Proc(node_cmd('spectral_analysis_node', '-p', 'use_sim_time:=true',
                                           '-p', f'spectral.window:={WINDOW}'), d / 'spectral.log')
         procs['hybrid'] = Proc(node_cmd('hybrid_model_node', '-p', 'use_sim_time:=true'), d / 'hybrid.log')
-        # the recorder says when it has matched the nodes' outputs (a node joins the lockstep once it has
-        # matched the subscribers it knows of; this makes sure it knows the recorder's)
-        for topic in ('/ride/state', '/ride/statistics'):
-            assert procs['rec'].wait_for(f'{topic}: 1 publisher(s) matched', 60), _outputs(procs)
         # the clock starts once all three have joined the lockstep
         procs['road'] = Proc(node_cmd('road_profile_publisher', '-p', 'publish_clock:=true', '-p', 'clock_rate:=0.0',
                                       '-p', 'lockstep.consumers:=3', '-p', f'end_time:={SIM_END}'), d / 'road.log')
@@ -93,14 +91,13 @@ def replay(tmp_path_factory, live):
     try:
         procs['rec'] = Proc(ride_bag_cmd('record', '-o', out, '--use-sim-time', '/road/profile', '/ride/state',
                                          '/ride/contact_force', '/ride/body_acceleration', '/whatif/ride/state',
-                                         '/diagnostics'), d / 'rec.log')
+                                         '/diagnostics', '--wait-for-publishers', '/ride/state',
+                                         '/whatif/ride/state'), d / 'rec.log')
         procs['hybrid'] = Proc(node_cmd('hybrid_model_node', '-p', 'use_sim_time:=true'), d / 'hybrid.log')
         procs['whatif'] = Proc(node_cmd('hybrid_model_node', '-r', '__ns:=/whatif', '-r', 'road/profile:=/road/profile',
                                         '-p', 'use_sim_time:=true',
                                         *[a for k, v in WHATIF.items() for a in ('-p', f'{k}:={v}')]),
                                d / 'whatif.log')
-        for topic in ('/ride/state', '/whatif/ride/state'):
-            assert procs['rec'].wait_for(f'{topic}: 1 publisher(s) matched', 60), _outputs(procs)
         # the player is the clock, in lockstep with the two nodes and the recorder, as fast as they allow
         player = Proc(ride_bag_cmd('play', live, '--topics', '/road/profile', '--clock', '--lockstep', '3',
                                    '-r', '0'), d / 'play.log')
@@ -114,6 +111,42 @@ def replay(tmp_path_factory, live):
     finally:
         _stop_all(procs)
     return out, player.output()
+
+
+# ---------------------------------------------------------------- the recorder waits for the nodes
+
+def test_recorder_holds_the_clock_until_the_publishers_it_waits_for_match(tmp_path):
+    """``--wait-for-publishers``: the recorder stays out of the lockstep, so the clock does not start, until
+    the named topics have their publishers matched (launcher.Suite names every node's: a recorder that joined
+    before it knew a slow-starting node would miss that node's first messages).  The hybrid node is started
+    only once the recorder has said it waits for it and the clock's source has not seen it join; the bag
+    then holds ride/state from the road's first sample."""
+    end = 3.0
+    bag = tmp_path / 'bag'
+    procs = {}
+    try:
+        procs['rec'] = Proc(ride_bag_cmd('record', '-o', bag, '--use-sim-time', '--topics', '/road/profile',
+                                         '/ride/state', '--wait-for-publishers', '/road/profile', '/ride/state'),
+                            tmp_path / 'rec.log')
+        procs['road'] = Proc(node_cmd('road_profile_publisher', '-p', 'publish_clock:=true', '-p', 'clock_rate:=0.0',
+                                      '-p', 'lockstep.consumers:=2', '-p', f'end_time:={end}'), tmp_path / 'road.log')
+        # (the reporter says why it waits after 5 s of waiting)
+        waits = '/ride/state: 0 of 1 publishers matched (--wait-for-publishers)'
+        assert procs['rec'].wait_for(waits, 120), _outputs(procs)
+        assert 'ride_bag_recorder joined' not in procs['road'].output(), _outputs(procs)
+        procs['hybrid'] = Proc(node_cmd('hybrid_model_node', '-p', 'use_sim_time:=true'), tmp_path / 'hybrid.log')
+        assert procs['road'].wait_for(f'drive ended at {end:.3f} s', 600), _outputs(procs)
+        rec = procs.pop('rec')
+        assert rec.stop(timeout=60.0) == 0, rec.output()
+    finally:
+        _stop_all(procs)
+    with BagReader(bag) as b:
+        road = [m for _, m in b.read('/road/profile')]
+        _, states = ride_blocks(b)
+    assert stamp_ns(road[0].header.stamp) == 1_000_000_000 and road[0].sequence == 0
+    ks = np.concatenate([stamp_ns(m.header.stamp) + np.round(np.arange(len(m.t_z)) * 5e5).astype(np.int64)
+                         for m in states])
+    assert ks[0] == 1_000_000_000 and ks[-1] == int(end * 1e9) and np.all(np.diff(ks) == 500_000)
 
 
 # ---------------------------------------------------------------- the live bag

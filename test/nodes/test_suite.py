@@ -296,6 +296,14 @@ def test_demo_twice_prints_the_same_numbers(tmp_path):
     def steady(lines):
         return [re.sub(r'ROS_DOMAIN_ID=\d+', '', re.sub(r'in [\d.]+ s wall \([\d.]+x', '', ln)) for ln in lines]
     assert steady(a) == steady(b[:-1]), (a, b)
+    # the recorder waited for the publishers of every topic the suite publishes, and no other: the bag's
+    # topics, each with the QoS profiles of the publishers it had matched (at its first message)
+    from ros2_tire_ride.bag.reader import BagReader
+    from ros2_tire_ride.launcher import suite_publishers
+    with BagReader(bag) as reader:
+        recorded = {t.name: len(t.qos) for t in reader.topics()}
+    publishers = suite_publishers(load_parameter_file(CONFIG), True)
+    assert recorded == {'/' + t.lstrip('/'): n for t, n in publishers.items()}, recorded
     res = estimate_bag(bag, load_parameter_file(CONFIG))
     rec = res.recorded
     n_demo = int(re.search(r'\(sensor input\): received_body \d+, estimates (\d+)', '\n'.join(a)).group(1))
