@@ -403,6 +403,8 @@ def _custom_data(items):
     return out
 
 
+#: play --wait-for-subscribers: the default longest wait (s)
+WAIT_TIMEOUT_S = 30.0
 #: --wait-for-publishers: most publishers of one topic waited for
 MAX_PUBLISHERS = 1000
 
@@ -467,8 +469,9 @@ def build_ride_bag_parser():
     p.add_argument('--start-offset', type=duration_s, default=0.0, help='skip the first seconds of the bag')
     p.add_argument('--wait-for-subscribers', type=int, nargs='?', const=1, default=0, metavar='N',
                    help='start when every played topic has N subscribers (default 1)')
-    p.add_argument('--wait-timeout', type=duration_s, default=30.0,
-                   help='longest wait for --wait-for-subscribers, s (then play anyway, with a warning)')
+    p.add_argument('--wait-timeout', type=duration_s, default=None,
+                   help=f'longest wait for --wait-for-subscribers, s (default {WAIT_TIMEOUT_S:g}; then play '
+                        'anyway, with a warning)')
     p.add_argument('--lockstep', type=int, default=0, metavar='N',
                    help='with --clock: wait for N consumers on /lockstep and never run more than '
                         '--lockstep-lead ahead of the slowest (lossless on any machine; -r is then an upper '
@@ -526,6 +529,9 @@ def _check_node_name(name):
 def cmd_play(args):
     from .player import run_play
     _check_node_name(args.node_name)
+    if args.wait_timeout is not None and not args.wait_for_subscribers:
+        raise BagError(None, '--wait-timeout applies to --wait-for-subscribers only (nothing is waited for)')
+    args.wait_timeout = WAIT_TIMEOUT_S if args.wait_timeout is None else args.wait_timeout
     return run_play(args, args.ros_args)
 
 

@@ -127,6 +127,16 @@ def emit(args, data: dict, text: str) -> None:
 
 # ---------------------------------------------------------------- numbers
 
+def only_for(args, flag: str, applies: bool, where: str, default, here: str = ''):
+    """The value of option ``flag`` (attribute of ``args``, None when not given) that applies ``where`` only:
+    refused by name when given where it does not apply (``here``; it was ignored), else its value or
+    ``default``."""
+    value = getattr(args, flag.lstrip('-').replace('-', '_'))
+    if value is not None and not applies:
+        raise ParameterError(flag, f'applies to {where} only' + (f', not {here}' if here else ''))
+    return default if value is None else value
+
+
 def int_in_range(value, name: str, lo: int, hi: int) -> int:
     """``value`` as an int, or ParameterError naming ``name`` if outside [lo, hi]."""
     if value is None or not lo <= int(value) <= hi:

@@ -5,7 +5,7 @@ import numpy as np
 
 from ..model.modes import AXIAL_JUMPS, METHODS, compare_frequencies, mode_shapes, natural_frequencies
 from ..model.parameters import SPECS, ParameterError
-from .common import add_common, emit, int_in_range, load_params, omega_bar_in_range
+from .common import add_common, emit, int_in_range, load_params, omega_bar_in_range, only_for
 
 __all__ = ['register', 'shapes_json', 'shapes_text']
 
@@ -46,18 +46,28 @@ def cmd_ring(args):
 
 
 # ------------------------------------------------------------------ modes
-def _method_options(args, method: str, harmonics_default: int, elements_default: int,
-                    harmonics_range=HARMONICS_RANGE):
-    """(harmonics, elements) for ``method``; the option of another method is refused, not ignored."""
-    if args.harmonics is not None and method != 'galerkin':
-        raise ParameterError('--harmonics', f'applies to --method galerkin only (not {method})')
-    if args.elements is not None and method != 'fem':
-        raise ParameterError('--elements', f'applies to --method fem only (not {method})')
-    n = int_in_range(harmonics_default if args.harmonics is None else args.harmonics, '--harmonics',
-                     *harmonics_range)
-    ne = int_in_range(elements_default if args.elements is None else args.elements, '--elements',
-                      *ELEMENTS_RANGE)
-    return n, ne
+def method_arguments(p) -> None:
+    """``--harmonics``, ``--elements`` and ``--axial-jump``, each for its own ``--method`` (read back with
+    :func:`method_options`)."""
+    p.add_argument('--harmonics', type=int, default=None, help='--method galerkin: harmonics n (default 40)')
+    p.add_argument('--elements', type=int, default=None, help='--method fem: finite elements N (default 144)')
+    p.add_argument('--axial-jump', choices=AXIAL_JUMPS, default=None,
+                   help='--method exact: form of the cut condition (5.6) (default printed)')
+
+
+def method_options(args, method: str, harmonics_default: int = 40, elements_default: int = 144,
+                   harmonics_range=HARMONICS_RANGE) -> tuple:
+    """(harmonics, elements, axial jump) for ``method``: each option applies to its own method
+    (``--harmonics`` galerkin, ``--elements`` fem, ``--axial-jump`` exact, where the parser has it) and is
+    refused for another, not ignored."""
+    here = f'--method {method}'
+    n = int_in_range(only_for(args, '--harmonics', method == 'galerkin', '--method galerkin', harmonics_default,
+                              here), '--harmonics', *harmonics_range)
+    ne = int_in_range(only_for(args, '--elements', method == 'fem', '--method fem', elements_default, here),
+                      '--elements', *ELEMENTS_RANGE)
+    jump = only_for(args, '--axial-jump', method == 'exact', '--method exact', 'printed', here) \
+        if hasattr(args, 'axial_jump') else 'printed'
+    return n, ne, jump
 
 
 def cmd_modes(args):
@@ -70,7 +80,7 @@ def cmd_modes(args):
                 raise ParameterError(opt, 'applies with --shapes only')
     if args.static_relation != 'consistent' and args.method != 'fem':
         raise ParameterError('--static-relation', 'applies to --method fem only')
-    n, ne = _method_options(args, args.method, 5, 72)
+    n, ne, _ = method_options(args, args.method, 5, 72)
     if args.damped:
         if args.shapes:
             raise ParameterError('--shapes', 'mode shapes are those of the undamped model; drop --damped')
@@ -154,18 +164,17 @@ def shapes_text(shapes) -> list[str]:
 def cmd_shapes(args):
     _, p = load_params(args)
     ob = omega_bar_in_range(p, args.omega_bar, '--omega-bar')
-    n, ne = _method_options(args, args.method, 40, 144, harmonics_range=(1, 200))
+    n, ne, jump = method_options(args, args.method, harmonics_range=(1, 200))
     k = int_in_range(args.modes, '--modes', 1, 30)
     pts = int_in_range(args.points, '--points', 3, 100001)
-    shapes = _model_error('--modes')(mode_shapes, p.with_omega_bar(ob), args.method, k, n, ne, pts,
-                                     args.axial_jump)
+    shapes = _model_error('--modes')(mode_shapes, p.with_omega_bar(ob), args.method, k, n, ne, pts, jump)
     data = {'method': args.method, 'omega_bar': ob, **shapes_json(shapes)}
     if args.method == 'galerkin':
         data['harmonics'] = n
     if args.method == 'fem':
         data['elements'] = ne
     if args.method == 'exact':
-        data['axial_jump'] = args.axial_jump
+        data['axial_jump'] = jump
     text = [f'{args.method} mode shapes, omega_bar = {ob:g} rad/s (max |U| = 1); '
             'use --json for U(phi), V(phi)'] + shapes_text(shapes)
     emit(args, data, '\n'.join(text))
@@ -210,10 +219,8 @@ def register(sub):
     p = add_common(sub.add_parser('shapes', help='mode shapes U(phi), V(phi), Z_u, X_u, Z_s (Figs. 5.4-5.13)'))
     p.add_argument('--method', choices=METHODS, default='exact')
     p.add_argument('--omega-bar', type=float, default=0.0, help='tire angular velocity, rad/s')
-    p.add_argument('--harmonics', type=int, default=None, help='Galerkin harmonics n (default 40)')
-    p.add_argument('--elements', type=int, default=None, help='finite elements N (default 144)')
+    method_arguments(p)
     p.add_argument('--modes', type=int, default=4, help='number of modes k (default 4)')
     p.add_argument('--points', type=int, default=361,
                    help='phi grid points on [-pi, pi] (FEM: at least this many, on its elements)')
-    p.add_argument('--axial-jump', choices=AXIAL_JUMPS, default='printed', help='exact solution: form of (5.6)')
     p.set_defaults(func=cmd_shapes)

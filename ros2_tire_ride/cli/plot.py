@@ -19,7 +19,7 @@ from .common import (
     path_arg,
     print_json,
 )
-from .modes import ELEMENTS_RANGE
+from .modes import ELEMENTS_RANGE, method_arguments, method_options
 
 __all__ = ['register']
 
@@ -83,22 +83,25 @@ def _figure_from_args(args) -> FigureData:
         return modes.galerkin_convergence_data(p.with_omega_bar(ob), range(1, nmax + 1), k, args.reference,
                                                args.axial_jump)
     if name in ('campbell', 'method-comparison'):
-        _check_harmonics_elements(args)
+        if name == 'campbell':            # (the comparison draws all three methods: each option applies)
+            n, ne, jump = method_options(args, args.method, harmonics_range=(1, 200))
+        else:
+            _check_harmonics_elements(args)
+            n, ne, jump = args.harmonics, args.elements, args.axial_jump
         ob = [omega_bar_in_range(p, w, '--omega-bars') for w in float_list(args.omega_bars, '--omega-bars')]
         k = int_in_range(args.modes, '--modes', 1, 30)
         try:
             if name == 'campbell':
-                return modes.campbell_data(p, args.method, ob, k, args.harmonics, args.elements, args.axial_jump)
-            return modes.method_comparison_data(p, ob, k, args.harmonics, args.elements, args.axial_jump)
+                return modes.campbell_data(p, args.method, ob, k, n, ne, jump)
+            return modes.method_comparison_data(p, ob, k, n, ne, jump)
         except ValueError as exc:
             raise ParameterError('--modes', str(exc)) from None
     if name == 'mode-shapes':
-        _check_harmonics_elements(args)
+        n, ne, jump = method_options(args, args.method, harmonics_range=(1, 200))
         ob = omega_bar_in_range(p, args.omega_bar, '--omega-bar')
         k = int_in_range(args.modes, '--modes', 1, 12)
         try:
-            return modes.mode_shapes_data(p.with_omega_bar(ob), args.method, k, args.harmonics, args.elements,
-                                          args.axial_jump)
+            return modes.mode_shapes_data(p.with_omega_bar(ob), args.method, k, n, ne, jump)
         except ValueError as exc:
             raise ParameterError('--modes', str(exc)) from None
     if name == 'response-psd':
@@ -177,9 +180,7 @@ def register(sub):
     q.add_argument('--omega-bars', default=','.join(str(w) for w in range(0, 121, 10)),
                    help='comma-separated omega_bar values, rad/s (default 0,10,...,120)')
     q.add_argument('--modes', type=int, default=11)
-    q.add_argument('--harmonics', type=int, default=40)
-    q.add_argument('--elements', type=int, default=144)
-    q.add_argument('--axial-jump', choices=AXIAL_JUMPS, default='printed')
+    method_arguments(q)
 
     q = fig_parser('method-comparison', 'Galerkin and FEM frequencies / exact (Fig. 5.3)')
     q.add_argument('--omega-bars', default='0,100', help='one panel per value (default 0,100)')
@@ -192,9 +193,7 @@ def register(sub):
     q.add_argument('--method', choices=METHODS, default='exact')
     q.add_argument('--omega-bar', type=float, default=0.0)
     q.add_argument('--modes', type=int, default=4)
-    q.add_argument('--harmonics', type=int, default=40)
-    q.add_argument('--elements', type=int, default=144)
-    q.add_argument('--axial-jump', choices=AXIAL_JUMPS, default='printed')
+    method_arguments(q)
 
     q = fig_parser('response-psd', 'response PSDs for several speeds, hybrid beside 2-DOF (Figs. 6.2-6.12)')
     q.add_argument('--signal', choices=PSD_SIGNALS, default='T_z')

@@ -14,6 +14,7 @@ from .common import (
     load_params,
     load_values,
     omega_bar_in_range,
+    only_for,
 )
 from .modes import HARMONICS_RANGE
 
@@ -83,7 +84,8 @@ def _band(args) -> tuple[float | None, float | None]:
 def cmd_response(args):
     _, p = load_params(args)
     p = p.with_omega_bar(omega_bar_in_range(p, args.omega_bar, '--omega-bar'))
-    n = int_in_range(args.harmonics, '--harmonics', *HARMONICS_RANGE)
+    n = int_in_range(only_for(args, '--harmonics', args.model == 'hybrid', '--model hybrid', 40,
+                              f'--model {args.model}'), '--harmonics', *HARMONICS_RANGE)
     f_min, f_max = _band(args)
     road = road_psd_named(args.road)
     ms = response_mean_squares(p, args.model, args.convention, road, n, f_min, f_max)
@@ -163,8 +165,9 @@ def register(sub):
     p.add_argument('--omega-bar', type=float, required=True, help='tire angular velocity, rad/s (v = omega_bar a)')
     p.add_argument('--convention', choices=('thesis', 'physical'), default='physical')
     p.add_argument('--road', default='thesis', help="'thesis' (eq. 6.16) or an ISO 8608 class: C or iso8608:C")
-    p.add_argument('--harmonics', type=int, default=40,
-                   help=f'Galerkin harmonics of the hybrid model, {HARMONICS_RANGE[0]}..{HARMONICS_RANGE[1]}')
+    p.add_argument('--harmonics', type=int, default=None,
+                   help=f'Galerkin harmonics of the hybrid model, {HARMONICS_RANGE[0]}..{HARMONICS_RANGE[1]} '
+                        '(default 40)')
     p.add_argument('--f-min', type=float, default=None,
                    help=f'physical convention: lower band limit, Hz, {BAND_RANGE_HZ[0]:g}..{BAND_RANGE_HZ[1]:g} '
                         '(default 0.1 rad/s)')

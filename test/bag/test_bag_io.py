@@ -556,6 +556,7 @@ def test_play_refusal_from_the_console_script(good_bag):
     _fails(run_cli('play', str(good_bag), '--node-name', 'bad name'), "--node-name 'bad name'", 'not a valid')
     _fails(run_cli('play', str(good_bag), '-m', '/road/profile:=bad name'), "'/bad name' is not a valid topic")
     _fails(run_cli('play', str(good_bag), '-m', '/nope:=/x'), '--remap of a topic not played: /nope')    # ignored
+    _fails(run_cli('play', str(good_bag), '--wait-timeout', '5'), '--wait-timeout applies to --wait-for-subscribers')
     for opt, value in (('--delay', 'inf'), ('--delay', '1e308'), ('--wait-timeout', '1e308')):
         r = run_cli('play', str(good_bag), opt, value)                # argparse: usage and the error
         assert r.returncode == 2 and 'allowed [0, 1e+07] s' in r.stderr and 'Traceback' not in r.stderr, r.stderr

@@ -44,6 +44,19 @@ def refusal(capsys, argv) -> str:
     # options of a road that is not driven (they were ignored)
     (['road', '--profile-mode', 'loop', '--length', '10'], '--profile-mode: applies to a measured profile'),
     (['road', '--seed', '5', '--road', 'none', '--events', 'bump@5:0.05:0.5'], '--seed: applies to a synthesized'),
+    # options of another method or model (they were ignored)
+    (['shapes', '--method', 'galerkin', '--axial-jump', 'consistent'],
+     '--axial-jump: applies to --method exact only, not --method galerkin'),
+    (['shapes', '--method', 'fem', '--harmonics', '3'],
+     '--harmonics: applies to --method galerkin only, not --method fem'),
+    (['modes', '--method', 'galerkin', '--elements', '30'], '--elements: applies to --method fem only'),
+    (['plot', 'campbell', '--elements', '10', '--out', 'x.png'], '--elements: applies to --method fem only, not '
+     '--method galerkin'),
+    (['plot', 'mode-shapes', '--method', 'fem', '--axial-jump', 'printed', '--out', 'x.png'],
+     '--axial-jump: applies to --method exact only'),
+    (['plot', 'mode-shapes', '--harmonics', '10', '--out', 'x.png'], '--harmonics: applies to --method galerkin'),
+    (['response', '--model', '2dof', '--omega-bar', '60', '--harmonics', '5'],
+     '--harmonics: applies to --model hybrid only, not --model 2dof'),
     (['demo', '--duration', 'nan'], '--duration: nan is outside the allowed range (0, 3600]'),
     (['demo', '--duration', '-1'], '--duration: -1.0 is outside the allowed range (0, 3600]'),
     (['demo', '--clock-rate', '-2'], '--clock-rate: -2.0 is outside the allowed range [0, 1000]'),
