@@ -117,9 +117,10 @@ class OutputWriter:
             self.w.write_many(self.c_state, stamps, self.state.encode_many(stamps, self.frame_id, fields))
         if self.stream is not None:
             for run in _runs(blocks, lambda a, b: b.t0_ns == a.t0_ns + a.y.shape[0] * self.stream.h_ns):
-                readings = self.stream.push(run[0].t0_ns, np.concatenate([b.y for b in run]), run[0].names)
-                if readings:
-                    self._readings(np.array([t for t, _ in readings], np.int64), np.array([v for _, v in readings]))
+                stamps, values = self.stream.push_arrays(run[0].t0_ns, np.concatenate([b.y for b in run]),
+                                                         run[0].names)
+                if stamps.size:
+                    self._readings(stamps, values)
         if samples:
             names = samples[0].names
             stamps = np.array([s.t_ns for s in samples], np.int64)

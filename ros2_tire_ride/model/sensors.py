@@ -636,6 +636,12 @@ class SensorStream:
         self._len += n
 
     def push(self, t0_ns: int, y: np.ndarray, names: Sequence[str]) -> list:
+        """The readings completed by the knots ``y`` from ``t0_ns``: a list of ``(t_ns, values)``."""
+        stamps, values = self.push_arrays(t0_ns, y, names)
+        return list(zip(stamps.tolist(), values))
+
+    def push_arrays(self, t0_ns: int, y: np.ndarray, names: Sequence[str]) -> tuple:
+        """:meth:`push` as (stamps in ns, int64; values, a row per reading)."""
         cols = np.asarray(y, float)[:, self._columns(names)]
         if self._next_ns is not None and t0_ns != self._next_ns:
             self._reset_run()
@@ -648,16 +654,64 @@ class SensorStream:
             self._started = t0_ns
         self._append(cols)
         self._next_ns = t0_ns + cols.shape[0] * self.h_ns
-        out = []
         last_ready = self._next_ns - (1 + self.delay) * self.h_ns     # the newest knot with its delay in hand
         first = max(self._started, self._buf_t0 + (self._hist - self.delay) * self.h_ns)
         t = -(-first // self.period_ns) * self.period_ns
-        while t <= last_ready:
-            out.append((int(t), self._read(t)))
-            t += self.period_ns
-        if out:
-            self._started = out[-1][0] + 1
-        return out
+        stamps = np.arange(t, last_ready + 1, self.period_ns, dtype=np.int64)
+        if not stamps.size:
+            return stamps, np.empty((0, len(self.channels)))
+        rows = [self._read(int(stamps[0]))[None, :]] if self._first_reading else []
+        if stamps.size > len(rows):
+            rows.append(self._read_many(stamps[len(rows):]))
+        self._started = int(stamps[-1]) + 1
+        return stamps, rows[0] if len(rows) == 1 else np.concatenate(rows)
+
+    def _read_many(self, stamps: np.ndarray) -> np.ndarray:
+        """The readings at ``stamps`` (after the first reading of a run), a row each: what :meth:`_read` gives
+        one by one, the normal draws of all of them in one call (the same sequence), the filters a row of
+        products summed per reading (so a reading does not depend on how many are read together)."""
+        k = stamps.size
+        i = (stamps - self._buf_t0) // self.h_ns           # columns of the knots at the stamps
+        draws = self.rng.standard_normal(k * self._draws[1]).reshape(k, self._draws[1])
+        vals = np.empty((k, len(self.channels)))
+        d = 0
+        for j, (taps, white, noise, bias, offset, sample_sigma, lsb, _) in enumerate(self._plan):
+            if taps is None:
+                sig = self._buf[j, i]
+                if white:
+                    sig = sig + draws[:, d] * white
+                    d += 1
+            else:
+                win = np.lib.stride_tricks.sliding_window_view(self._buf[j, :self._len], taps.size)
+                sig = (win[i + self.delay + 1 - taps.size] * taps).sum(axis=1)
+                if noise is not None:
+                    p00, p01, p10, p11, l00, l01, l10, l11, c0, c1, *_ = noise
+                    x0, x1 = self._xn[j]
+                    filtered = []
+                    for e0, e1 in draws[:, d:d + 2].tolist():
+                        x0, x1 = (p00 * x0 + p01 * x1 + (l00 * e0 + l01 * e1),
+                                  p10 * x0 + p11 * x1 + (l10 * e0 + l11 * e1))
+                        filtered.append(c0 * x0 + c1 * x1)
+                    self._xn[j] = (x0, x1)
+                    d += 2
+                    sig = sig + np.array(filtered)
+            if bias is not None:
+                b, walk = float(self._bias[j]), []
+                for e in draws[:, d].tolist():
+                    b = bias[0] * b + bias[1] * e
+                    walk.append(b)
+                self._bias[j] = b
+                d += 1
+                m = sig + offset + np.array(walk)
+            else:
+                m = sig + offset + self._bias[j]
+            if sample_sigma > 0:
+                m = m + sample_sigma * draws[:, d]
+                d += 1
+            if lsb > 0:
+                m = lsb * np.round(m / lsb)
+            vals[:, j] = m
+        return vals
 
     def _read(self, t_ns: int) -> np.ndarray:
         """The reading at ``t_ns``: per channel the filtered truth, its filtered noise (the 2-state
@@ -676,7 +730,7 @@ class SensorStream:
                     sig += draws[d] * white
                     d += 1
             else:
-                sig = float(self._buf[j, i + self.delay + 1 - taps.size:i + self.delay + 1] @ taps)
+                sig = float((self._buf[j, i + self.delay + 1 - taps.size:i + self.delay + 1] * taps).sum())
                 if noise is not None:
                     p00, p01, p10, p11, l00, l01, l10, l11, c0, c1, i00, i01, i10, i11 = noise
                     e0, e1 = draws[d], draws[d + 1]
