@@ -97,12 +97,13 @@ class _Plan:
     struct format of everything but the sequences' elements (the padding as pad bytes, the elements'
     room as pad bytes too), the elements' byte offsets, the total size."""
 
-    __slots__ = ('fmt', 'size', 'arrays', 'lengths', 'primitives')
+    __slots__ = ('fmt', 'size', 'arrays', 'lengths', 'primitives', 'shape_bytes')
 
     def __init__(self, fields, frame_len: int, lengths: tuple):
         fmt = ['<4siII', f'{frame_len}s']
         off = 12 + frame_len                              # payload offset (after the 4-byte encapsulation)
         arrays, primitives, it = [], [], iter(lengths)
+        shape = [np.arange(4), np.arange(12, 16 + frame_len)]    # encapsulation, frame id with its length
         for name, kind, code, size in fields:
             if kind == 'p':
                 pad = _pad(off, size)
@@ -114,11 +115,13 @@ class _Plan:
                 n = next(it)                              # bytes with the NUL
                 pad = _pad(off, 4)
                 fmt.append(f'{pad}xI{n}s')
+                shape.append(4 + off + pad + np.arange(4 + n))
                 off += pad + 4 + n
             else:
                 n = next(it)                              # elements
                 pad = _pad(off, 4)
                 fmt.append(f'{pad}xI')
+                shape.append(4 + off + pad + np.arange(4))
                 off += pad + 4
                 if n:
                     pad = _pad(off, 8)
@@ -131,6 +134,9 @@ class _Plan:
         self.arrays = arrays
         self.primitives = primitives                      # (name, byte offset, struct code)
         self.lengths = lengths
+        #: the bytes that make the shape (encapsulation, lengths, strings), not the padding: messages of one
+        #: shape have them equal
+        self.shape_bytes = np.concatenate(shape)
 
 
 class HeaderLayout:
@@ -279,6 +285,39 @@ class HeaderLayout:
             return got
         except (struct.error, ValueError, UnicodeDecodeError) as exc:
             raise ValueError(f'malformed CDR ({len(raw)} bytes): {exc}') from None
+
+    def decode_many(self, raws) -> dict | None:
+        """Messages of one shape read at once: {'stamp_ns': int64 (K,), each primitive: (K,), each sequence:
+        (K, n) float64, each string and 'frame_id': one str}; None unless they all have the first one's shape
+        (the same byte length, frame id, strings and sequence lengths, little-endian XCDR1): then
+        :meth:`decode` them one by one.  ValueError as :meth:`decode` for a malformed first message."""
+        if not raws:
+            return None
+        first = self.decode(raws[0])
+        size = len(raws[0])
+        if first is None or any(len(r) != size for r in raws):
+            return None
+        plan = self._last[struct.unpack_from('<I', raws[0], 12)[0]]
+        if plan.size > size:                              # (bytes past the data are not read, as by decode)
+            return None
+        rows = np.frombuffer(b''.join(raws), np.uint8).reshape(len(raws), size)
+        shape = rows[:, plan.shape_bytes]
+        if not (shape == shape[0]).all():
+            return None
+        sec = np.ascontiguousarray(rows[:, 4:8]).view('<i4').ravel().astype(np.int64)
+        nsec = np.ascontiguousarray(rows[:, 8:12]).view('<u4').ravel().astype(np.int64)
+        out = {'stamp_ns': sec * _NS + nsec, 'frame_id': first.header.frame_id}
+        for name, kind, _code, _size in self.fields:
+            if kind == 's':
+                out[name] = getattr(first, name)
+            elif kind == 'a':
+                out[name] = np.empty((len(raws), 0))
+        for name, off, code in plan.primitives:
+            width = struct.calcsize(code)
+            out[name] = np.ascontiguousarray(rows[:, off:off + width]).view('<' + code).ravel()
+        for name, off, n in plan.arrays:
+            out[name] = np.ascontiguousarray(rows[:, off:off + 8 * n]).view('<f8')
+        return out
 
     def _lengths(self, raw: bytes, frame_len: int) -> tuple:
         """The strings' and sequences' lengths of ``raw``, read field by field."""

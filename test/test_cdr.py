@@ -170,6 +170,46 @@ def test_many_messages_at_once_are_the_messages_one_by_one(cls):
         tpl.messages([2**31 * 1_000_000_000], {})
 
 
+@pytest.mark.parametrize('cls', [RideState, RideEstimate])
+def test_messages_of_one_shape_read_at_once_are_the_messages_read_one_by_one(cls):
+    """decode_many (bag simulate's road): rclpy's bytes of K messages of one shape give, field by field, what
+    decode gives each (Fast CDR's unset padding does not count); messages of another shape (frame id,
+    string or sequence length, however equal the byte lengths) give None, for the one-by-one path."""
+    layout = HeaderLayout(cls.get_fields_and_field_types())
+    for frame_len, k, seq_len in ((0, 1, 0), (3, 5, 10), (9, 7, 1), (17, 4, 21)):
+        msgs = [random_message(cls, frame_len, seq_len)[0] for _ in range(k)]
+        for m in msgs[1:]:
+            m.header.frame_id = msgs[0].header.frame_id
+            for name, typ in cls.get_fields_and_field_types().items():
+                if typ == 'string':
+                    setattr(m, name, getattr(msgs[0], name))
+        raws = [serialize_message(m) for m in msgs]
+        got = layout.decode_many(raws)
+        for i, raw in enumerate(raws):
+            one = layout.decode(raw)
+            assert got['stamp_ns'][i] == one.header.stamp.sec * 1_000_000_000 + one.header.stamp.nanosec
+            assert got['frame_id'] == one.header.frame_id
+            for name in layout.names:
+                want = getattr(one, name)
+                g = got[name] if isinstance(want, str) else got[name][i]
+                assert (np.array_equal(g, want) if isinstance(want, np.ndarray) else g == want), (name, i)
+    a, _ = random_message(cls, 4, 6)
+    b, _ = random_message(cls, 4, 6)
+    b.header.frame_id = a.header.frame_id[::-1] + 'x' if a.header.frame_id[::-1] == a.header.frame_id \
+        else a.header.frame_id[::-1]
+    for name, typ in cls.get_fields_and_field_types().items():
+        if typ == 'string':
+            setattr(b, name, getattr(a, name))
+    assert layout.decode_many([serialize_message(a), serialize_message(b)]) is None        # another frame id
+    b.header.frame_id = a.header.frame_id
+    assert layout.decode_many([serialize_message(a), serialize_message(b)]) is not None
+    if layout.sequences:
+        c, _ = random_message(cls, 4, 7)                             # longer sequences: another size
+        c.header.frame_id = a.header.frame_id
+        assert layout.decode_many([serialize_message(a), serialize_message(c)]) is None
+    assert layout.decode_many([]) is None
+
+
 def test_accelerometer_imu_is_the_imu_the_suite_fills():
     """The body/hub accelerometer's Imu (the hybrid node and bag simulate): REP 145's 'no orientation, no
     angular velocity' (covariance[0] = -1), orientation the identity, the reading on z, its variance on

@@ -37,7 +37,7 @@ import numpy as np
 
 from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
-from ..model.integrator import RideIntegrator, block_fault
+from ..model.integrator import MAX_SAMPLE_PERIOD_S, RideIntegrator, block_fault
 from ..model.modal import DEFAULT_OUTPUTS
 from ..model.parameters import ParameterError, check_rates
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
@@ -212,42 +212,92 @@ def _road_message(layout: HeaderLayout, raw):
 
 
 class _Batch:
-    """Consecutive road blocks that continue each other, integrated in one call."""
+    """Consecutive road blocks that continue each other, integrated in one call: parts of one or more
+    blocks of one length each, (first stamps (K,), elevations (K, n), rates (K, n))."""
 
     def __init__(self):
         self.parts = []
         self.n = 0
 
-    def continues(self, msg, t0: int, z, zd) -> bool:
+    def continues(self, t0: int, period: float, speed: float, sequence: int, z, zd) -> bool:
         if not self.parts:
             return True
-        last_t0, last_m, last_n = self.parts[-1][0], self.parts[-1][1], self.parts[-1][2].size
-        return (self.n + z.size <= BATCH_SAMPLES and msg.speed == last_m.speed
-                and msg.sample_period == last_m.sample_period and msg.sequence == last_m.sequence + last_n
-                and abs(t0 - last_t0 - last_n * msg.sample_period * 1e9) < 1.0
+        return (self.n + z.size <= BATCH_SAMPLES and speed == self.speed and period == self.period
+                and sequence == self.seq_next and abs(t0 - self.last_t0 - self.last_n * period * 1e9) < 1.0
                 and math.isfinite(z.sum() + zd.sum()))      # (a finite sum that overflows only cuts the batch)
 
-    def add(self, msg, t0: int, z, zd):
-        self.parts.append((t0, msg, z, zd))
-        self.n += z.size
+    def add(self, t0s, Z, ZD, period: float, speed: float, sequence: int):
+        """Blocks that continue each other and the batch (:meth:`continues` of the first; K of them from the
+        block of ``sequence`` on)."""
+        if not self.parts:
+            self.seq0, self.period, self.speed = sequence, period, speed
+        self.parts.append((t0s, Z, ZD))
+        self.n += Z.size
+        self.seq_next = sequence + Z.size
+        self.last_t0, self.last_n = int(t0s[-1]), Z.shape[1]
 
     def push(self, integ):
         if not self.parts:
             return None
-        t0, m0 = self.parts[0][0], self.parts[0][1]
-        if len(self.parts) == 1:
-            res = integ.push_block(t0, m0.sample_period, self.parts[0][2], self.parts[0][3], m0.speed, m0.sequence)
+        if len(self.parts) == 1 and len(self.parts[0][0]) == 1:
+            t0s, Z, ZD = self.parts[0]
+            res = integ.push_block(int(t0s[0]), self.period, Z[0], ZD[0], self.speed, self.seq0)
         else:
             # each sample at its own block's stamp plus its index times the period, as one block alone has it
-            sizes = np.array([p[2].size for p in self.parts])
-            first = np.repeat(np.cumsum(sizes) - sizes, sizes)
-            t_ns = np.repeat(np.array([p[0] for p in self.parts], np.int64), sizes) + \
-                np.round((np.arange(self.n) - first) * (m0.sample_period * 1e9)).astype(np.int64)
-            res = integ.push(t_ns, np.concatenate([p[2] for p in self.parts]),
-                             np.concatenate([p[3] for p in self.parts]), m0.speed, period=m0.sample_period,
-                             sequence=m0.sequence)
+            t_ns = np.concatenate([(t0s[:, None] + np.round(np.arange(Z.shape[1]) * (self.period * 1e9))
+                                    .astype(np.int64)).ravel() for t0s, Z, _ in self.parts])
+            res = integ.push(t_ns, np.concatenate([Z.ravel() for _, Z, _ in self.parts]),
+                             np.concatenate([ZD.ravel() for _, _, ZD in self.parts]), self.speed,
+                             period=self.period, sequence=self.seq0)
         self.parts, self.n = [], 0
         return res
+
+
+class _RoadRun:
+    """Road messages of one byte length read at once (:meth:`HeaderLayout.decode_many`), and which of them
+    continue each other: the blocks the block-by-block path would only batch are taken as arrays."""
+
+    def __init__(self, layout: HeaderLayout, run):
+        self.ok = False
+        try:
+            b = layout.decode_many([raw for _, raw, _ in run])
+        except ValueError:
+            return
+        if b is None or int(b['sequence'].max()) >= 2**62:
+            return
+        self.t0, self.Z, self.ZD = b['stamp_ns'], b['elevation'], b['elevation_rate']
+        self.period, self.speed, self.seq = b['sample_period'], b['speed'], b['sequence'].astype(np.int64)
+        m = self.m = self.Z.shape[1]
+        if not m or self.ZD.shape[1] != m or block_fault(1.0, m, m, b['distance'].shape[1]) is not None:
+            return
+        # a block is good alone: a sample period in range, finite samples and speed
+        good = (self.period > 0) & (self.period <= MAX_SAMPLE_PERIOD_S) & np.isfinite(self.speed) & \
+            np.isfinite(self.Z).all(axis=1) & np.isfinite(self.ZD).all(axis=1)
+        # block i + 1 continues block i: good, the same period and speed, the next sequence and stamp
+        nxt = good[1:] & (self.period[1:] == self.period[:-1]) & (self.speed[1:] == self.speed[:-1]) & \
+            (np.diff(self.seq) == m) & (np.abs(np.diff(self.t0) - m * self.period[:-1] * 1e9) < 1.0)
+        self.good, self.breaks = good, np.flatnonzero(~nxt)
+        self.ok = True
+
+    def regular(self, i: int, model_speed: float, tol: float) -> int | None:
+        """The end j of the blocks i .. j-1 that continue block i, if block i needs nothing but batching
+        (good, at a speed within ``tol`` of the running model's); else None."""
+        if not (self.ok and self.good[i] and abs(float(self.speed[i]) - model_speed) <= tol):
+            return None
+        k = np.searchsorted(self.breaks, i)
+        return int(self.breaks[k]) + 1 if k < self.breaks.size else self.t0.size
+
+
+def _shape_runs(messages, most: int = BATCH_SAMPLES):
+    """``(t_ns, raw, type)`` of the road messages in runs of one byte length (at most ``most`` messages)."""
+    run = []
+    for _topic, typ, t_ns, raw in messages:
+        if run and (len(raw) != len(run[0][1]) or len(run) >= most):
+            yield run
+            run = []
+        run.append((t_ns, raw, typ))
+    if run:
+        yield run
 
 
 def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, contact_frame_id, copy_road, log,
@@ -285,7 +335,9 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
                 if res is not None:
                     out.write(res)
 
-            for _topic, typ, t_ns, raw in bag.messages([name]):
+            def _one(t_ns, raw, typ):
+                """A road message read on its own: any shape, any fault, a speed change (the node's way)."""
+                nonlocal integ, refused, refused_speed, n, t_first, t_last
                 msg = _road_message(road_cdr, raw) or bag.decode(raw, typ, name)
                 t0 = stamp_ns(msg.header.stamp)
                 z = np.asarray(msg.elevation, float)
@@ -301,7 +353,7 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
                         refused_first.append((z.size, msg.sequence, fault))
                     else:
                         integ.refuse_block(z.size, msg.sequence)
-                    continue
+                    return
                 if integ is None:
                     try:
                         model = HybridModel.from_values(values, speed, outputs=outputs)
@@ -329,12 +381,39 @@ def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, cont
                         speeds.append(speed)
                 if refused_speed is not None and abs(speed - refused_speed) <= tol:
                     refused += z.size
-                if not batch.continues(msg, t0, z, zd):
+                if not batch.continues(t0, msg.sample_period, speed, msg.sequence, z, zd):
                     flush()
-                batch.add(msg, t0, z, zd)
+                batch.add(np.array([t0], np.int64), z[None, :], zd[None, :], msg.sample_period, speed,
+                          msg.sequence)
                 if z.size:
                     t_first = t0 if t_first is None else t_first
                     t_last = t0 + int(round((z.size - 1) * msg.sample_period * 1e9))
+
+            for run in _shape_runs(bag.messages([name])):
+                arrays = _RoadRun(road_cdr, run) if len(run) > 1 else None
+                i = 0
+                while i < len(run):
+                    j = arrays.regular(i, integ.model_speed, tol) \
+                        if arrays is not None and integ is not None and refused_speed is None else None
+                    if j is None:
+                        _one(*run[i])
+                        i += 1
+                        continue
+                    # blocks i .. j-1 of one shape that continue each other: as arrays, batched as one by one
+                    period, speed, m = float(arrays.period[i]), float(arrays.speed[i]), arrays.m
+                    n += (j - i) * m
+                    if copy_road:
+                        for t_ns, raw, _ in run[i:j]:
+                            w.write(c_road, t_ns, raw)
+                    while i < j:
+                        seq = int(arrays.seq[i])
+                        if not batch.continues(int(arrays.t0[i]), period, speed, seq, arrays.Z[i], arrays.ZD[i]):
+                            flush()
+                        k = min(j, i + max(1, (BATCH_SAMPLES - batch.n) // m))
+                        batch.add(arrays.t0[i:k], arrays.Z[i:k], arrays.ZD[i:k], period, speed, seq)
+                        t_first = int(arrays.t0[i]) if t_first is None else t_first
+                        t_last = int(arrays.t0[k - 1]) + int(round((m - 1) * period * 1e9))
+                        i = k
             if integ is None:
                 raise BagError(bag.path, f'topic {name}: every road block is malformed, the first: '
                                f'{refused_first[0][2]}')

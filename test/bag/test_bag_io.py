@@ -913,6 +913,43 @@ def test_simulate_refuses_malformed_blocks_whole_as_the_node(tmp_path):
         simulate_bag(every, VALUES, tmp_path / 'none')
 
 
+def test_simulate_reads_regular_runs_as_arrays_with_the_same_result(tmp_path, monkeypatch):
+    """Runs of road blocks of one shape that continue each other are read at once (cdr decode_many, no
+    block-by-block path): the output bag is byte for byte the one the block-by-block path writes, over a road
+    with malformed blocks, a hole, speed changes, a refused speed and blocks of several lengths."""
+    from ros2_tire_ride.bag import simulate
+    speeds = lambda t: 19.2 if t < 1.2 else (25.6 if t < 2.0 else (900.0 if t < 2.3 else 25.6))   # noqa: E731
+
+    def spoil(k0, m):
+        _spoil(k0, m)
+        if 1500 <= k0 < 1520:                     # a hole: blocks of no sample
+            m.elevation, m.elevation_rate, m.distance = (np.zeros(0),) * 3
+        elif 2700 <= k0 < 2800:                   # shorter blocks
+            m.elevation, m.elevation_rate, m.distance = m.elevation[:3], m.elevation_rate[:3], m.distance[:3]
+    road = write_road_bag(tmp_path / 'road', seconds=3.0, speeds=speeds, mangle=spoil)
+    runs = []
+    real = simulate._RoadRun.regular
+
+    def regular(self, i, *a):
+        j = real(self, i, *a)
+        runs.append(0 if j is None else j - i)
+        return j
+    monkeypatch.setattr(simulate._RoadRun, 'regular', regular)
+    fast = simulate.simulate_bag(road, VALUES, tmp_path / 'fast')
+    # most blocks go as arrays, in runs between the faults, the hole, the speed steps and the shape changes
+    assert sum(runs) >= 300 and max(runs) >= 150 and runs.count(0) >= 5, runs     # (389 of the 600 blocks)
+    monkeypatch.setattr(simulate._RoadRun, 'regular', lambda *a: None)
+    slow = simulate.simulate_bag(road, VALUES, tmp_path / 'slow')
+    assert fast.counters == slow.counters and fast.counters['dropped_malformed'] == 25, fast.counters
+    # (back from the refused 900 m/s to 25.6, the model's speed: no swap)
+    assert (fast.swaps, fast.refused_speeds, fast.speeds) == (slow.swaps, slow.refused_speeds, slow.speeds) == \
+        (1, 300, [19.2, 25.6])
+    with BagReader(tmp_path / 'fast') as a, BagReader(tmp_path / 'slow') as b:
+        assert {t.name: t.count for t in a.topics()} == {t.name: t.count for t in b.topics()}
+        for t in a.topic_names():
+            assert [(x[2], bytes(x[3])) for x in a.messages([t])] == [(x[2], bytes(x[3])) for x in b.messages([t])], t
+
+
 def test_simulate_what_if_speed_changes_and_refused_speeds(tmp_path):
     from ros2_tire_ride.bag.simulate import simulate_bag
     from ros2_tire_ride.model.parameters import hybrid_from_flat
