@@ -55,12 +55,16 @@ SIGNAL_FIELDS = {'T_z': 't_z', 'T_x': 't_x', 'Z_u': 'tire_deflection', 'X_u': 'x
 STATE_SEQUENCES = ('road_elevation',) + tuple(STATE_FIELDS)
 
 
+#: RideState scalar field -> (RideBlock attribute, type)
+_STATE_SCALARS = {'sample_period': ('h', float), 'sequence': ('sequence', int), 'speed': ('speed', float),
+                  'omega_bar': ('omega_bar', float), 'road_speed': ('road_speed', float),
+                  'bridged': ('bridged', int)}
+
+
 def ride_state_scalars(block) -> dict:
     """The RideState fields but the header and the sequences of a
     :class:`~ros2_tire_ride.model.integrator.RideBlock`."""
-    return {'sample_period': float(block.h), 'sequence': int(block.sequence), 'speed': float(block.speed),
-            'omega_bar': float(block.omega_bar), 'road_speed': float(block.road_speed),
-            'bridged': int(block.bridged)}
+    return {f: kind(getattr(block, attr)) for f, (attr, kind) in _STATE_SCALARS.items()}
 
 
 @functools.lru_cache(maxsize=16)
@@ -81,14 +85,21 @@ def ride_state_arrays(block):
 
 def ride_state_rows(blocks) -> tuple:
     """(stamps ns, fields) of RideBlocks of one length for :meth:`~ros2_tire_ride.cdr.HeaderLayout.encode_many`:
-    the scalars and arrays of each block, a field as K values or a (K, n) array."""
+    the scalars and arrays of each block, a field as K values or a (K, n) array (the values
+    :func:`ride_state_scalars` and :func:`ride_state_arrays` give each block)."""
     import numpy as np
-    scalars = [ride_state_scalars(b) for b in blocks]
-    out = {name: np.array([s[name] for s in scalars], np.uint64 if name == 'sequence' else
-                          np.uint32 if name == 'bridged' else float) for name in scalars[0]}
-    arrays = np.stack([ride_state_arrays(b) for b in blocks])             # K x sequences x knots
-    for i, field in enumerate(STATE_SEQUENCES):
-        out[field] = np.ascontiguousarray(arrays[:, i])
+    dtypes = {'sequence': np.uint64, 'bridged': np.uint32}
+    out = {f: np.array([getattr(b, attr) for b in blocks], dtypes.get(f, float))
+           for f, (attr, _kind) in _STATE_SCALARS.items()}
+    if any(b.names != blocks[0].names for b in blocks):
+        arrays = np.stack([ride_state_arrays(b) for b in blocks])          # K x sequences x knots
+        for i, field in enumerate(STATE_SEQUENCES):
+            out[field] = np.ascontiguousarray(arrays[:, i])
+    else:
+        Y = np.stack([b.y for b in blocks])                                  # K x knots x outputs
+        out[STATE_SEQUENCES[0]] = np.stack([b.u for b in blocks]).astype(float)
+        for field, j in zip(STATE_SEQUENCES[1:], _columns(tuple(blocks[0].names))):
+            out[field] = np.ascontiguousarray(Y[:, :, j])
     return np.array([b.t0_ns for b in blocks], np.int64), out
 
 
