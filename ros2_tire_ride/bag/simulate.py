@@ -37,7 +37,7 @@ import numpy as np
 
 from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
-from ..model.integrator import MAX_SAMPLE_PERIOD_S, RideIntegrator, block_fault
+from ..model.integrator import MAX_SAMPLE_PERIOD_S, RideIntegrator, block_fault, knot_runs
 from ..model.modal import DEFAULT_OUTPUTS
 from ..model.parameters import ParameterError, check_rates
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
@@ -116,9 +116,8 @@ class OutputWriter:
             stamps, fields = ride_state_rows(group)
             self.w.write_many(self.c_state, stamps, self.state.encode_many(stamps, self.frame_id, fields))
         if self.stream is not None:
-            for run in _runs(blocks, lambda a, b: b.t0_ns == a.t0_ns + a.y.shape[0] * self.stream.h_ns):
-                stamps, values = self.stream.push_arrays(run[0].t0_ns, np.concatenate([b.y for b in run]),
-                                                         run[0].names)
+            for t0_ns, y, names in knot_runs(blocks):
+                stamps, values = self.stream.push_arrays(t0_ns, y, names)
                 if stamps.size:
                     self._readings(stamps, values)
         if samples:

@@ -61,7 +61,7 @@ from ros2_tire_ride_msgs.msg import RideState, RoadProfile
 
 from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
-from ..model.integrator import IntegratorCounters, RideIntegrator, block_fault
+from ..model.integrator import IntegratorCounters, RideIntegrator, block_fault, knot_runs
 from ..model.modal import DEFAULT_OUTPUTS
 from ..model.parameters import ParameterError, check_rates, hybrid_from_flat
 from ..model.road_events import PLAUSIBLE_ELEVATION_M, PLAUSIBLE_SLOPE, plausibility_warnings
@@ -311,6 +311,11 @@ class HybridModelNode(Node):
                                          msg.sample_period, z, zd, msg.speed, msg.sequence)
         for block in res.blocks:
             self._publish_block(block)
+        if self.sensors is not None:                # (one push per run of blocks: its readings at once)
+            for t0_ns, y, names in knot_runs(res.blocks):
+                stamps, values = self.sensors.push_arrays(t0_ns, y, names)
+                for t_ns, v in zip(stamps.tolist(), values):
+                    self._publish_reading(t_ns, v)
         if res.samples and (self.pub_force.get_subscription_count() or self.pub_accel.get_subscription_count()):
             for sample in res.samples:              # (nothing to fill when no one listens)
                 self._publish_sample(sample)
@@ -332,9 +337,6 @@ class HybridModelNode(Node):
     def _publish_block(self, block):
         self.pub_state.publish(self._state_cdr.encode_arrays(block.t0_ns, self.frame_id, ride_state_scalars(block),
                                                              ride_state_arrays(block)))
-        if self.sensors is not None:
-            for t_ns, values in self.sensors.push(block.t0_ns, block.y, block.names):
-                self._publish_reading(t_ns, values)
 
     def _publish_reading(self, t_ns: int, values):
         self._last_reading_ns = t_ns

@@ -202,6 +202,26 @@ def test_long_holes_and_jumps_back_restart_and_flush_the_unfinished_block(model,
     assert res.blocks[-1].t0_ns == WALL_NS
 
 
+def test_knot_runs_join_the_blocks_that_continue_each_other(model, values, road):
+    """knot_runs (the sensor stream's input, one push per run): the blocks' knots in order, cut where a
+    restart leaves a hole; within a run every knot one integration step after the one before."""
+    from ros2_tire_ride.model.integrator import knot_runs
+    z, zd = road
+    integ = integrator(model, values)
+    blocks = integ.push_block(WALL_NS, 1e-3, z[:60], zd[:60], SPEED, 0).blocks
+    t_far = WALL_NS + 2 * int(values['model.max_gap'] * 1e9)
+    blocks += integ.push(t_far + np.arange(40) * MS, z[60:100], zd[60:100], SPEED, period=1e-3, sequence=60).blocks
+    assert integ.counters.resets == 1 and len(blocks) > 15
+    runs = list(knot_runs(blocks))
+    assert len(runs) == 2 and runs[1][0] == t_far
+    stamps, y = knots(blocks)
+    assert np.array_equal(np.concatenate([r[1] for r in runs]), y)
+    cut = runs[0][1].shape[0]
+    for (t0, _knots, names), ts in zip(runs, (stamps[:cut], stamps[cut:])):
+        assert names == blocks[0].names and ts[0] == t0 and np.all(np.diff(ts) == H_NS)
+    assert list(knot_runs([])) == []
+
+
 def test_swap_to_the_same_model_changes_nothing(model, values, road):
     """The physical state carried across a swap maps back to the same modal state."""
     z, zd = road
