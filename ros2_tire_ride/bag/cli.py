@@ -85,7 +85,7 @@ def cmd_analyze(args):
         try:
             validate_value('spectral.window', args.window)
         except ParameterError as exc:     # under the option's name (it was refused as spectral.window)
-            raise ParameterError('--window', f'{str(exc).split(": ", 1)[1]} (as spectral.window)') from None
+            raise exc.renamed('--window', ' (as spectral.window)') from None
     a = analyze_bag(args.bag, values, topic=args.topic, window=args.window, end=args.end,
                     predict=not args.no_predict)
     if plot is not None:
@@ -195,7 +195,7 @@ def estimate_from_args(args):
             try:
                 values[key] = validate_value(key, val)
             except ParameterError as exc:
-                raise ParameterError(opt, str(exc).split(': ', 1)[-1]) from None
+                raise exc.renamed(opt) from None
     if not 0.0 <= args.warmup <= 3600.0:
         raise ParameterError('--warmup', f'{args.warmup!r} s is outside the allowed range [0, 3600] s')
     return estimate_bag(args.bag, values, warmup=args.warmup, smooth=args.smooth)

@@ -83,7 +83,7 @@ def check_play_options(opts) -> None:
         try:
             validate_value(name, value)
         except ParameterError as exc:
-            raise BagError(None, f'{flag}: {str(exc).split(": ", 1)[1].rstrip()} (the range of the parameter {name})') \
+            raise BagError(None, f'{flag}: {exc.problem.rstrip()} (the range of the parameter {name})') \
                 from None
     lockstep = int(getattr(opts, 'lockstep', 0) or 0)
     if lockstep and not opts.clock:

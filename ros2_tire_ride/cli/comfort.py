@@ -61,7 +61,7 @@ def road_values(values: dict, args) -> dict:
         try:
             out['road.seed'] = validate_value('road.seed', args.seed)
         except ParameterError as exc:
-            raise ParameterError('--seed', str(exc).split(': ', 1)[1]) from None
+            raise exc.renamed('--seed') from None
     if getattr(args, 'events', None) is not None:
         out['road.events'] = args.events
     if profile is not None:
@@ -152,7 +152,7 @@ def run_comfort(args) -> dict:
     try:
         speed = validate_value('speed', speed)
     except ParameterError as exc:
-        raise ParameterError('--speed', str(exc).split(': ', 1)[1]) from None
+        raise exc.renamed('--speed') from None
     if speed <= 0:
         raise ParameterError('--speed', f'{speed:g} m/s: the ride needs a forward speed > 0 (allowed (0, 100] m/s)')
     # at least the 1 s of ISO 2631-1's running r.m.s. (MTVV): shorter, a_w came from one sample (or, below

@@ -27,7 +27,7 @@ def cmd_demo(args):
             validate_value('speed', args.speed_change)
             hybrid_from_flat(values, speed=args.speed_change)
         except ParameterError as exc:
-            raise ParameterError('--speed-change', f'{str(exc).split(": ", 1)[1]} (as {exc.name})') from None
+            raise exc.renamed('--speed-change', f' (as {exc.name})') from None
     record = None
     if args.record is not None:
         record = Path(args.record)

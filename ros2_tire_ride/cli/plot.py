@@ -38,7 +38,7 @@ def _eta(args) -> float:
     try:
         return float(validate_value('tire.eta', args.eta))
     except ParameterError as exc:
-        raise ParameterError('--eta', str(exc).split(': ', 1)[1]) from None
+        raise exc.renamed('--eta') from None
 
 
 def _roughness_figure(args) -> FigureData:
@@ -123,7 +123,7 @@ def _figure_from_args(args) -> FigureData:
             try:                       # the speed parameter's range (101 and 639 m/s were drawn)
                 validate_value('speed', v)
             except ParameterError as exc:
-                raise ParameterError('--speeds', f'{str(exc).split(": ", 1)[1]} (as speed)') from None
+                raise exc.renamed('--speeds', ' (as speed)') from None
         from ..model.road import road_model_name
         road_model_name(args.road, '--road', allow_none=False)
         return spectra.comfort_spectra_data(p, speeds, _eta(args), args.road)

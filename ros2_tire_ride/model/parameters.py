@@ -45,7 +45,11 @@ class ParameterError(ValueError):
 
     def __init__(self, name: str, message: str):
         super().__init__(f'{name}: {message}')
-        self.name = name
+        self.name, self.problem = name, message
+
+    def renamed(self, name: str, note: str = '') -> ParameterError:
+        """The same problem under another name (a command-line option checked as the parameter it sets)."""
+        return ParameterError(name, self.problem + note)
 
 
 @dataclass(frozen=True)
