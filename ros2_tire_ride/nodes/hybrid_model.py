@@ -309,6 +309,10 @@ class HybridModelNode(Node):
             self._check_plausible(z, zd, msg.speed)
         res = self.integrator.push_block(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
                                          msg.sample_period, z, zd, msg.speed, msg.sequence)
+        # the decimated samples first: what a vehicle stack waits for (the ride/state blocks are for analysis)
+        if res.samples and (self.pub_force.get_subscription_count() or self.pub_accel.get_subscription_count()):
+            for sample in res.samples:              # (nothing to fill when no one listens)
+                self._publish_sample(sample)
         for block in res.blocks:
             self._publish_block(block)
         if self.sensors is not None:                # (one push per run of blocks: its readings at once)
@@ -316,9 +320,6 @@ class HybridModelNode(Node):
                 stamps, values = self.sensors.push_arrays(t0_ns, y, names)
                 for t_ns, v in zip(stamps.tolist(), values):
                     self._publish_reading(t_ns, v)
-        if res.samples and (self.pub_force.get_subscription_count() or self.pub_accel.get_subscription_count()):
-            for sample in res.samples:              # (nothing to fill when no one listens)
-                self._publish_sample(sample)
         if self.lockstep is not None and self.integrator.last_stamp_ns is not None:
             self.lockstep.progress(self.integrator.last_stamp_ns)
 
