@@ -191,12 +191,17 @@ def release_node(node) -> None:
         node._pool.shutdown(wait=False, cancel_futures=True)
 
 
+#: longest teardown of a node after its spin loop (s), then its threads' stacks are dumped and it exits 1
+TEARDOWN_S = 20.0
+
+
 def run_node(factory: Callable[[], Node], args=None) -> int:
     """init, spin an EventsExecutor, shutdown.  A bad startup parameter exits 2 with its message.
 
     SIGINT and SIGTERM end the spin loop; the node is destroyed (its threads
     and timers stopped, LEAVING sent on /lockstep) before the context goes, so
-    nothing publishes into a dead context.
+    nothing publishes into a dead context.  A teardown longer than
+    :data:`TEARDOWN_S` dumps every thread's stack to stderr and exits 1.
     """
     import signal
 
@@ -234,10 +239,18 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        # a bound on the teardown: the middleware has hung in it (once in about twenty live runs on one
+        # core beside a busy loop, after the node had logged its end); then every thread's stack goes to
+        # stderr, where the hang is, and the process exits 1 (faulthandler's own thread: no GIL needed)
+        import faulthandler
+        faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
+        try:
+            if node is not None:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
         for s, h in old.items():
             signal.signal(s, h)
     return 0

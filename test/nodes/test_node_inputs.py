@@ -124,3 +124,44 @@ def test_a_road_in_millimetres_read_as_metres_is_said_once_with_the_numbers(ros)
     finally:
         probe.destroy()
         assert proc.stopped_cleanly(), proc.output()
+
+
+HUNG_TEARDOWN = r'''
+import sys, time
+import rclpy.node
+from ros2_tire_ride.nodes import common
+common.TEARDOWN_S = 2.0
+
+class Hangs(rclpy.node.Node):
+    def __init__(self):
+        super().__init__('hangs_on_destroy')
+        print('spinning', flush=True)
+
+    def destroy_node(self):
+        time.sleep(3600)               # as the middleware once hung in it
+
+sys.exit(common.run_node(Hangs, sys.argv))
+'''
+
+
+def test_a_hung_teardown_dumps_the_stacks_and_exits():
+    """run_node bounds the teardown after the spin loop (common.TEARDOWN_S): a node whose destruction hangs
+    (the middleware once did, after the road publisher had logged its end) prints every thread's stack, the
+    hang in it, and exits 1 instead of waiting for a SIGKILL."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    p = subprocess.Popen([sys.executable, '-c', HUNG_TEARDOWN], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    try:
+        assert p.stdout.readline().strip() == 'spinning'
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+    finally:
+        p.kill()
+    assert p.returncode == 1, (p.returncode, err)
+    assert time.monotonic() - t0 >= 2.0
+    assert 'Timeout (0:00:02)!' in err and 'in destroy_node' in err and 'in run_node' in err, err
