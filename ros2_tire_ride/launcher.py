@@ -88,27 +88,15 @@ def suite_publishers(values, observer: bool) -> dict:
     not): what the suite's recorder waits to have matched before it joins the lockstep.  A recorder that
     joins before it has discovered a slow-starting node misses that node's first messages; the lockstep's
     settling second (``SETTLE_S``) only makes that unlikely."""
+    from . import topics as t
     from .model.sensors import simulated_sensors
-    from .topics import (
-        ACCEL_TOPIC,
-        COMFORT_TOPIC,
-        ESTIMATE_TOPIC,
-        ESTIMATED_FORCE_TOPIC,
-        ESTIMATED_ROAD_TOPIC,
-        FORCE_TOPIC,
-        ROAD_TOPIC,
-        ROUGHNESS_TOPIC,
-        SENSOR_TOPICS,
-        SPECTRUM_TOPIC,
-        STATE_TOPIC,
-        STATS_TOPIC,
-    )
-    pubs = {ROAD_TOPIC: 1, '/clock': 1,                                                  # the road publisher
-            STATE_TOPIC: 1, FORCE_TOPIC: 1, ACCEL_TOPIC: 1,                               # the hybrid node
-            **{SENSOR_TOPICS[s]: 1 for s in simulated_sensors(values)},
-            STATS_TOPIC: 1, SPECTRUM_TOPIC: 1, COMFORT_TOPIC: 1, ROUGHNESS_TOPIC: 1}      # the spectral node
+    topics = [t.ROAD_TOPIC, '/clock',                                               # the road publisher
+              t.STATE_TOPIC, t.FORCE_TOPIC, t.ACCEL_TOPIC,                          # the hybrid node
+              *(t.SENSOR_TOPICS[s] for s in simulated_sensors(values)),
+              t.STATS_TOPIC, t.SPECTRUM_TOPIC, t.COMFORT_TOPIC, t.ROUGHNESS_TOPIC]  # the spectral node
     if observer:
-        pubs.update({ESTIMATE_TOPIC: 1, ESTIMATED_FORCE_TOPIC: 1, ESTIMATED_ROAD_TOPIC: 1})
+        topics += [t.ESTIMATE_TOPIC, t.ESTIMATED_FORCE_TOPIC, t.ESTIMATED_ROAD_TOPIC]
+    pubs = dict.fromkeys(topics, 1)
     pubs['/diagnostics'] = 3 if observer else 2          # the hybrid, spectral and observer nodes
     return pubs
 

@@ -154,15 +154,17 @@ def knot_runs(blocks):
     """RideBlocks joined where each continues the one before (its first knot one step after the other's
     last, the same outputs): ``(t0_ns, knots, names)`` per run, for consumers of consecutive knots (the
     sensor stream, one push per run)."""
+    def joined(run):
+        return run[0].t0_ns, np.concatenate([r.y for r in run]) if len(run) > 1 else run[0].y, run[0].names
     run = []
     for b in blocks:
         if run and not (b.names == run[-1].names and b.h == run[-1].h
                         and b.t0_ns == run[-1].t0_ns + round(run[-1].y.shape[0] * run[-1].h * 1e9)):
-            yield run[0].t0_ns, np.concatenate([r.y for r in run]) if len(run) > 1 else run[0].y, run[0].names
+            yield joined(run)
             run = []
         run.append(b)
     if run:
-        yield run[0].t0_ns, np.concatenate([r.y for r in run]) if len(run) > 1 else run[0].y, run[0].names
+        yield joined(run)
 
 
 @dataclass
