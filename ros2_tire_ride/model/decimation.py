@@ -19,7 +19,10 @@ outputs go through a linear-phase FIR low-pass first (:func:`design`):
 Linear phase delays every frequency by the same D, so a decimated sample
 represents one instant: the knot D steps before the newest knot it uses.  The
 node stamps it with that instant (a minimum-phase filter would be shorter in
-latency but delay each frequency differently: no instant to stamp).
+latency but delay each frequency differently: no instant to stamp).  The
+integrator picks the instants D knots before its output knots (the multiples
+of 1 / f_p), so a sample is complete exactly when a road block ending on a
+multiple is in: 26 ms after its instant, not up to a block later.
 :class:`StreamingDecimator` applies the filter to blocks of knots and returns
 the output knots whose window is complete.
 """

@@ -15,10 +15,12 @@ offline ``tire-ride bag simulate``: both feed it the road blocks of the
   the last before, a multiple of P in absolute time.  So several nodes fed the
   same clock (four corners of a vehicle) publish the same stamps, and the
   partition does not depend on how the road was cut into messages.  Beside
-  them, the anti-aliased single samples at the output knots
-  (:class:`RideSample`, :mod:`~ros2_tire_ride.model.decimation`), stamped with
-  the instant they represent; each comes D knots (the filter's group delay)
-  after its instant.
+  them, the anti-aliased single samples (:class:`RideSample`,
+  :mod:`~ros2_tire_ride.model.decimation`), one per output period, stamped
+  with the instant they represent: the knot D steps (the filter's group
+  delay) before an output knot, so each is complete exactly when the knots of
+  a period are, and a road block ending on a multiple of P brings the last
+  sample a decimated output needs (no wait for the next block).
 * Start and reset: the state starts in static equilibrium on the current road
   elevation (z_i = -beta_i u / lambda_i).
 * Input accounting (:class:`IntegratorCounters`).  The block's ``sequence``
@@ -140,7 +142,7 @@ class RideBlock:
 
 @dataclass
 class RideSample:
-    """One decimated output at an output knot (``t_ns``): y in ``names`` order."""
+    """One decimated output for the instant ``t_ns`` (D knots before an output knot): y in ``names`` order."""
 
     t_ns: int
     y: np.ndarray
@@ -395,7 +397,8 @@ class RideIntegrator:
         self._prev = (float(t), float(z), float(zd))
         self._pend_k = 0
         self._pend_y, self._pend_u, self._pend_b = [], [], []
-        self.decimator.reset(self._phase)
+        # decimated instants D knots before the output knots: their filter window ends on an output knot
+        self.decimator.reset(self._phase + self.fir.delay)
         y0 = self.discrete.output(self._z, z, zd, 0.0)
         self._append(y0[None, :], np.array([z]), np.zeros(1, bool), out)
 

@@ -13,8 +13,9 @@ grid of ROS time (the same for every node on one clock):
   parts, N) and ``ride/body_acceleration`` (AccelStamped: linear.z = a_s,
   m/s^2): single samples at the publish rate from the anti-alias decimation
   filter (:mod:`~ros2_tire_ride.model.decimation`), each stamped with the
-  instant it represents and published once the road that instant's filter
-  window needs has arrived (the group delay, 26 ms at 2000 / 200 Hz, after it).
+  instant it represents: the group delay (26 ms at 2000 / 200 Hz) before a
+  multiple of the output period, so its filter window ends on that multiple
+  and it goes out with the road block that ends there.
 
 Speed comes from the road blocks.  When it moves by more than
 ``model.speed_tolerance`` from the model's, and whenever a suspension, tire or

@@ -815,8 +815,10 @@ def test_simulate_equals_a_second_discretization_and_writes_the_node_topics(tmp_
     out = tmp_path / 'out'
     res = simulate_bag(road, VALUES, out, frame_id='base_link', contact_frame_id='tire_contact')
     # 2.999 s of road: knots 0 .. 5998; blocks to the last output knot (5990): the start knot, then 599 x 10;
-    # decimated samples at every output knot whose 105-tap window ends by knot 5998
-    assert res.samples == 3000 and res.blocks == 600 and res.outputs == (5998 - 52) // 10 + 1 and res.swaps == 0
+    # decimated samples for the instants 52 knots (the 105-tap filter's delay) before each output knot
+    # up to 5990: knots 8, 18, .. 5938
+    assert res.samples == 3000 and res.blocks == 600 and res.outputs == len(range(8, 5990 - 52 + 1, 10))
+    assert res.swaps == 0
     with BagReader(out) as b:
         assert {t.name: t.type for t in b.topics()} == {'/ride/contact_force': WRENCH_TYPE,
                                                          '/ride/body_acceleration': ACCEL_TYPE,
@@ -862,7 +864,7 @@ def test_simulate_equals_a_second_discretization_and_writes_the_node_topics(tmp_
         filt = np.convolve(xp, fir.taps, mode='valid')               # filt[k]: the instant of knot k
         st = np.array([stamp_ns(m.header.stamp) for _, m in msgs])
         k = (st - ref_ns[0]) // 500_000
-        assert np.all(st % 5_000_000 == 0) and len(msgs) == res.outputs
+        assert np.all((st + D * 500_000) % 5_000_000 == 0) and len(msgs) == res.outputs
         np.testing.assert_allclose([get(m) for _, m in msgs], filt[k], rtol=0,
                                    atol=1e-9 * np.sqrt(np.mean(x ** 2)), err_msg=topic)
     assert all(m.header.frame_id == 'tire_contact' for _, m in w)
@@ -984,11 +986,15 @@ def test_simulate_cli_and_info(tmp_path):
                 '--json', tire_ride=True)
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
-    assert d['samples'] == 1000 and d['blocks'] == 200 and d['outputs'] == 195 and d['real_time_factor'] > 1
+    # 0.999 s of road: knots 0 .. 1998, the last output knot 1990; decimated instants 52 knots before
+    # each output knot: 8, 18, .. 1938
+    assert d['samples'] == 1000 and d['blocks'] == 200 and d['outputs'] == len(range(8, 1990 - 52 + 1, 10))
+    assert d['real_time_factor'] > 1
     info = bag_info(tmp_path / 'o')
     n_imu = {t['name']: t['count'] for t in info['topics']}['/imu/data']      # 200 Hz less the sensor's delay
     assert 190 < n_imu < 200
-    assert info['storage'] == 'sqlite3' and info['message_count'] == 200 + 2 * 195 + n_imu and info['version'] == 9
+    assert info['storage'] == 'sqlite3' and info['version'] == 9
+    assert info['message_count'] == 200 + 2 * d['outputs'] + n_imu
     assert bag_info(road)['version'] == 8
     r = run_main('info', str(tmp_path / 'o'))
     assert r.returncode == 0 and '/ride/state' in r.stdout and 'Count:      200' in r.stdout

@@ -123,9 +123,10 @@ def test_decimated_stream_has_the_truths_power_in_every_band(streams, name):
 
 def test_full_rate_stream_is_every_knot(streams):
     """120 s of road at 1 kHz: knots 0 .. 239998 at 2 kHz; the blocks hold all of them up to the last
-    output knot (the last period is unfinished), the decimated samples every output knot whose filter
-    window ends by the last knot."""
+    output knot (the last period is unfinished), the decimated samples one per output period, for the
+    instants D knots before each output knot up to that last one (8, 18, .. at D = 52)."""
     integ, full, dec, _ = streams
     last = 2 * (120_000 - 1)
+    D = integ.fir.delay
     assert full.shape[0] == last // 10 * 10 + 1
-    assert dec.shape[0] == (last - integ.fir.delay) // 10 + 1
+    assert dec.shape[0] == np.arange((-D) % 10, last // 10 * 10 - D + 1, 10).size

@@ -91,7 +91,9 @@ def test_stamps_off_the_integration_grid_end_blocks_at_the_last_knot_before_each
     blocks, samples = run(integrator(model, values), road, WALL_NS + 300_000, 1000)
     ends = np.array([b.stamps_ns()[-1] for b in blocks])
     assert np.all(np.diff(ends) == P_NS) and np.all((-ends) % P_NS == 200_000)
-    assert np.all((-np.array([s.t_ns for s in samples])) % P_NS == 200_000)
+    # each decimated instant is D knots before an output knot: its filter window ends with a block
+    D = samples[0].y.size and integrator(model, values).fir.delay
+    assert np.all((-(np.array([s.t_ns for s in samples]) + D * H_NS)) % P_NS == 200_000)
 
 
 def test_results_do_not_depend_on_how_the_road_is_cut(model, values, road):
@@ -121,9 +123,10 @@ def test_decimated_samples_are_the_fir_of_the_full_rate_stream(model, values, ro
         ref = taps @ yp[k:k + 2 * D + 1][::-1]
         np.testing.assert_allclose(s.y, ref, rtol=1e-12, atol=1e-12 * np.abs(y).max())
     st = np.array([s.t_ns for s in samples])
-    assert np.all(st % P_NS == 0) and np.all(np.diff(st) == P_NS)
-    # each sample leaves D knots after its instant: the last one is D knots before the last knot
-    assert st[-1] <= t[-1] - D * H_NS < st[-1] + P_NS
+    # each instant is D knots before an output knot (a multiple of P): the sample is complete when that
+    # knot's road block is in, and the last one is D knots before the last output knot integrated
+    assert np.all((st + D * H_NS) % P_NS == 0) and np.all(np.diff(st) == P_NS)
+    assert st[-1] + D * H_NS == t[-1] - t[-1] % P_NS
     assert integ.delay_s == pytest.approx(D / values['model.integration_rate'])
 
 

@@ -151,9 +151,10 @@ def test_outputs_equal_the_offline_integrator(harness, road):
                                   np.concatenate([b.u for b in ref_blocks]))
     assert all(s.sample_period == 5e-4 and s.speed == SPEED and s.road_speed == SPEED for s in got)
     assert got[0].omega_bar == pytest.approx(SPEED / 0.32) and got[0].header.frame_id == 'base_link'
-    # the anti-aliased single samples: stamps on the 5 ms grid, the integrator's values
-    assert [f.header.stamp.sec * 10**9 + f.header.stamp.nanosec for f in harness.forces] == \
-        [s.t_ns for s in ref_samples]
+    # the anti-aliased single samples: stamps 26 ms (the filter's delay) before the 5 ms grid, the
+    # integrator's values
+    f_ns = [f.header.stamp.sec * 10**9 + f.header.stamp.nanosec for f in harness.forces]
+    assert f_ns == [s.t_ns for s in ref_samples] and all((t + 26 * MS) % (5 * MS) == 0 for t in f_ns)
     assert [f.wrench.force.z for f in harness.forces] == [s['T_z'] for s in ref_samples]
     assert [f.wrench.force.x for f in harness.forces] == [s['T_x'] for s in ref_samples]
     assert [a.accel.linear.z for a in harness.accels] == [s['a_s'] for s in ref_samples]
