@@ -23,9 +23,10 @@ Time.
 * On the system clock (real time): a pacing thread sends each block at the
   multiple of ``publish_period`` its last sample is stamped with (an rcl timer
   run by the executor woke 0.5-1 ms late here; a thread sleeping to an
-  absolute deadline wakes within ~0.3 ms).  The hybrid-model node outputs on
-  the same absolute grid, so the road each output needs leaves as soon as it
-  is due.
+  absolute deadline wakes within ~0.3 ms); each block is built after the one
+  before is sent, so its deadline only sends it (a parameter change in
+  between rebuilds it).  The hybrid-model node outputs on the same absolute
+  grid, so the road each output needs leaves as soon as it is due.
 * ``use_sim_time`` without ``publish_clock`` (a bag player's ``/clock``): an
   rcl timer on that clock sends the blocks that are complete; a clock that
   jumps back (bag loop) restarts the sample grid at the new time.
@@ -186,6 +187,7 @@ class RoadProfilePublisher(Node):
         self.pub = self.create_publisher(RoadProfile, ROAD_TOPIC, STREAM_QOS)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.publish_clock else None
         self.grid = None
+        self._ready_block = None          # the next block built ahead of its deadline (real time)
         self._x0, self._k0 = 0.0, 0       # distance at sample k0 of the current speed and grid
         self.published = 0                # samples sent
         self._clock_ns = None
@@ -255,22 +257,35 @@ class RoadProfilePublisher(Node):
             k1 = min(k1, k_end)
         if k1 <= k0:
             return None
-        k = np.arange(k0, k1)
-        x = self._distance(k)
+        ready, self._ready_block = self._ready_block, None
+        fresh = ready is not None and ready[0] is g and ready[1] is self.road and ready[2] == (k0, k1, self.speed)
+        m = ready[3] if fresh else self._make_block(k0, k1)
+        m.sequence = self.published
+        g.k = k1
+        self.published += k1 - k0
+        return m
+
+    def _make_block(self, k0: int, k1: int) -> RoadProfile:
+        """The message of samples k0 .. k1 - 1 of the grid (the state is not advanced)."""
+        g = self.grid
+        x = self._distance(np.arange(k0, k1))
         z, slope = self.road.evaluate(x)
-        t0 = g.stamp_ns(k0)
         m = RoadProfile()
         m.header.frame_id = self.frame_id
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t0, 1_000_000_000)
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(g.stamp_ns(k0), 1_000_000_000)
         m.sample_period = 1.0 / g.rate
-        m.sequence = self.published
         m.speed = self.speed
         m.distance = np.asarray(x, float)
         m.elevation = np.asarray(z, float)
         m.elevation_rate = self.speed * np.asarray(slope, float)
-        g.k = k1
-        self.published += k1 - k0
         return m
+
+    def _prepare_next(self):
+        """Build the next block now, so its deadline only sends it.  It is used only if nothing it was built
+        from (grid, samples, speed, road, distance origin) has changed by then."""
+        g = self.grid
+        k0, k1, _ = g.next_block()
+        self._ready_block = (g, self.road, (k0, k1, self.speed), self._make_block(k0, k1))
 
     def _send(self, m: RoadProfile):
         self.pub.publish(m)
@@ -366,6 +381,7 @@ class RoadProfilePublisher(Node):
                     return
                 self._new_grid(_grid_ceil_ns(now, self.rate))
             self._send_due(now)
+            self._prepare_next()
 
     def _on_sim_timer(self):
         with self._lock:
