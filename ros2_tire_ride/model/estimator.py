@@ -29,7 +29,14 @@ time order, each one RideObserver step:
 * a non-finite value is treated as missing (``dropped_nonfinite``), and so is
   one no such sensor reads (:data:`PLAUSIBLE_READING`, ``dropped_range``); a
   reading for an instant already processed is dropped (``dropped_late``),
-  a second one for an instant pending too (``dropped_duplicate``).
+  a second one for an instant pending too (``dropped_duplicate``);
+* a reading more than ``model.max_gap`` ahead of the newest reading or behind
+  the last instant processed is held, not acted on, until another reading
+  within ``model.max_gap`` of it confirms the jump (then the restart or the
+  hole above); if its own sensor's next reading is back on the old stamps, or
+  the data end first, it was a lone outlier stamp (``dropped_outlier``): one
+  bad stamp neither restarts the filter twice nor leaves every later instant
+  short of that sensor.
 
 Estimates.  Each step returns the fixed-lag estimate of the instant
 ``lag_steps`` = round(lag x rate) before it (:attr:`Estimate.t_ns`; before
@@ -152,7 +159,7 @@ def _new_counters(sensors) -> dict:
     c = {f'received_{s}': 0 for s in SENSOR_OUTPUTS}
     c.update(instants=0, estimates=0, missing=0, gaps=0, resets=0, swaps=0, refused_speeds=0,
              dropped_nonfinite=0, dropped_range=0, dropped_late=0, dropped_duplicate=0, dropped_offgrid=0,
-             dropped_no_design=0, ignored=0)
+             dropped_no_design=0, dropped_outlier=0, ignored=0)
     return c
 
 
@@ -169,7 +176,7 @@ class ObserverStream:
 
     #: counters that mean input was lost (dropped, missing, bridged by prediction, restarted)
     LOSS = ('missing', 'gaps', 'resets', 'dropped_nonfinite', 'dropped_range', 'dropped_late', 'dropped_duplicate',
-            'dropped_offgrid', 'dropped_no_design')
+            'dropped_offgrid', 'dropped_no_design', 'dropped_outlier')
 
     def __init__(self, values: Mapping, sensors: Sequence[str] | str | None = None, lag: float | None = None,
                  speed: float | None = None, *, hold_for_design: bool = False, auto_build: bool = False,
@@ -215,6 +222,7 @@ class ObserverStream:
         self._have: dict[int, int] = {}            # instant index -> readings present
         self._keys: list[int] = []                 # pending instant indices, sorted
         self._newest = {}                          # sensor -> newest instant index received
+        self._jump = None                          # (sensor, k, value): a reading far from the stream, unconfirmed
         self._last_k = None                        # last instant index processed (stepped)
         self._base_k = None                        # instant of RideObserver step 0 (since reset/swap)
         self._steps = 0                            # RideObserver steps since reset/swap
@@ -411,6 +419,32 @@ class ObserverStream:
             c['dropped_offgrid'] += 1
             return []
         out = []
+        jump = self._jump
+        if jump is not None:
+            if abs(k - jump[1]) <= self.max_gap_steps:
+                self._jump = None
+                out += self._take(*jump)          # a second reading there: the jump is real (restart, hole)
+            elif sensor == jump[0]:
+                self._jump = None
+                c['dropped_outlier'] += 1         # its sensor went on without it: a lone outlier stamp
+        if self._far(k):
+            if self._jump is not None:
+                c['dropped_outlier'] += 1         # one unconfirmed jump at a time: the newer one waits
+            self._jump = (sensor, k, value)       # acted on when a reading near it confirms it
+            return out
+        return out + self._take(sensor, k, value)
+
+    def _far(self, k: int) -> bool:
+        """Whether instant ``k`` is more than model.max_gap ahead of the newest reading or behind the last
+        instant processed."""
+        g = self.max_gap_steps
+        return bool(self._newest) and k - max(self._newest.values()) > g or \
+            self._last_k is not None and self._last_k - k > g
+
+    def _take(self, sensor: str, k: int, value: float) -> list:
+        c = self.counters
+        j = self._col[sensor]
+        out = []
         if self._last_k is not None and k <= self._last_k:
             if self._last_k - k <= self.max_gap_steps:
                 c['dropped_late'] += 1
@@ -453,6 +487,9 @@ class ObserverStream:
         the instants the fixed lag still holds (end of data; each with the lag it has)."""
         limit = _FAR if up_to_ns is None else int(up_to_ns) // self.period_ns
         out = self._process(limit)
+        if tail and self._jump is not None:
+            self._jump = None                     # the data ended before anything confirmed it
+            self.counters['dropped_outlier'] += 1
         if tail and not self._keys:
             out += self._tail()
         return out

@@ -265,6 +265,33 @@ def test_a_long_hole_restarts_and_every_instant_is_estimated_once(values, truth)
     assert_equal_to(est[400:-L], ref2, np.arange(300 - L), k0=700)
 
 
+@pytest.mark.parametrize('offset', [1000, -600, 201])
+def test_a_lone_outlier_stamp_is_dropped_and_changes_nothing(values, truth, offset):
+    """One body reading stamped 5 s ahead, 3 s back, or just past model.max_gap (1 s = 200 instants) ahead,
+    amid two sensors' readings: held until the body's next reading shows the stream went on without it,
+    then dropped and counted; no restart, nothing missing, every estimate the reference run's."""
+    sensors = ('body', 'hub')
+    Y = matrix(truth, sensors)[:800]
+    s = stream(values, sensors=sensors)
+    est = []
+    for k in range(800):
+        if k == 400:
+            est += s.push_reading('hub', T0 + k * P, Y[k, 1])       # the hub first: the outlier sits between
+            est += s.push_reading('body', T0 + (k + offset) * P, 0.5)
+            est += s.push_reading('body', T0 + k * P, Y[k, 0])
+            continue
+        for j, name in enumerate(sensors):
+            est += s.push_reading(name, T0 + k * P, Y[k, j])
+    # a last one ahead that nothing confirms before the data end
+    est += s.push_reading('hub', T0 + 2000 * P, 0.5)
+    est += s.flush(tail=True)
+    c = s.counters
+    assert c['dropped_outlier'] == 2 and c['resets'] == 0 and c['missing'] == 0 and c['dropped_late'] == 0
+    _, ref = reference(values, Y, sensors)
+    assert_equal_to(est[:800 - L], ref, np.arange(800 - L))
+    assert [e.t_ns for e in est[800 - L:]] == [T0 + k * P for k in range(800 - L, 800)]    # the lag's tail
+
+
 def speed_change_reference(values, Y, k_change):
     d1, d2 = design(values, ('body',)), design(values, ('body',), V2)
     obs = RideObserver(d1, lag=LAG)
