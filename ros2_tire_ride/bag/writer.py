@@ -18,6 +18,7 @@ its message definition and RIHS01 hash from the typestore, so other tools
 """
 from __future__ import annotations
 
+import functools
 import os
 import time
 from io import StringIO
@@ -71,6 +72,37 @@ def running_distro() -> str:
     return {7: 'jazzy', 9: 'kilted'}.get(major, 'kilted')
 
 
+@functools.cache
+def _block_index_type():
+    """An MCAP MessageIndex whose ``records`` may hold (n, 2) uint64 arrays of (log_time, offset) rows beside
+    the library's tuples (:meth:`_McapFile.write_many`), written in one piece: the record
+    ``MessageIndex.write`` makes of the same rows, without two ``struct.pack`` calls per message."""
+    from mcap.opcode import Opcode
+    from mcap.records import MessageIndex
+
+    class BlockIndex(MessageIndex):
+        def write(self, stream):
+            parts, loose = [], []
+            for r in self.records:
+                if isinstance(r, np.ndarray):
+                    if loose:
+                        parts.append(np.array(loose, np.uint64).reshape(-1, 2))
+                        loose = []
+                    parts.append(r)
+                else:
+                    loose.append(r)
+            if loose:
+                parts.append(np.array(loose, np.uint64).reshape(-1, 2))
+            rows = np.concatenate(parts).astype('<u8') if parts else np.empty((0, 2), '<u8')
+            stream.start_record(Opcode.MESSAGE_INDEX)
+            stream.write2(self.channel_id)
+            stream.write4(rows.size * 8)
+            stream.write(rows.tobytes())
+            stream.finish_record()
+
+    return BlockIndex
+
+
 class _McapFile:
     """One MCAP storage file (the storage-plugin interface BagWriter uses), on the ``mcap`` library.
 
@@ -115,7 +147,7 @@ class _McapFile:
         statistics the way ``Writer.add_message`` does (mcap is pinned to the version this was written and
         tested against, requirements-common.txt)."""
         from mcap.opcode import Opcode
-        from mcap.records import MessageIndex
+        BlockIndex = _block_index_type()
         w = self.writer
         chunk, stats = w._Writer__chunk_builder, w._Writer__statistics
         channel = self.channels[connection.id]
@@ -139,9 +171,10 @@ class _McapFile:
             part = t_list[i:j]
             base = chunk.count
             index = chunk.message_indices.get(channel)
-            if not index:
-                index = chunk.message_indices[channel] = MessageIndex(channel_id=channel, records=[])
-            index.records.extend(zip(part, range(base, base + step * (j - i), step)))
+            if type(index) is not BlockIndex:     # none yet, or the library's (from add_message): ours, in place
+                index = chunk.message_indices[channel] = BlockIndex(channel_id=channel,
+                                                                    records=index.records if index else [])
+            index.records.append(np.column_stack((stamps[i:j], base + step * np.arange(j - i, dtype=np.uint64))))
             lo, hi = min(part), max(part)
             chunk.message_start_time = lo if chunk.num_messages == 0 else min(chunk.message_start_time, lo)
             chunk.message_end_time = max(chunk.message_end_time, hi)

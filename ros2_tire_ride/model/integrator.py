@@ -543,16 +543,18 @@ class RideIntegrator:
         U = np.concatenate(self._pend_u)
         B = np.concatenate(self._pend_b)
         start = 0
+        bridged = B.any()
         for end_k in range(first_out, k_last + 1, R):
             stop = end_k - k_first + 1
-            out.blocks.append(self._block(k_first + start, Y[start:stop], U[start:stop], B[start:stop]))
+            out.blocks.append(self._block(k_first + start, Y[start:stop], U[start:stop],
+                                          int(B[start:stop].sum()) if bridged else 0))
             start = stop
         self._pend_y, self._pend_u, self._pend_b = [Y[start:]], [U[start:]], [B[start:]]
         self._pend_k = k_first + start
 
-    def _block(self, k0: int, y, u, b) -> RideBlock:
+    def _block(self, k0: int, y, u, n_bridged: int) -> RideBlock:
         blk = RideBlock(self._ns(self._t0 + k0 * self.h), self.h, y, u, self.names, self.model_speed,
-                        self.model.params.omega_bar, self._road_speed, int(b.sum()), self._sent)
+                        self.model.params.omega_bar, self._road_speed, n_bridged, self._sent)
         self._sent += y.shape[0]
         self.counters.blocks += 1
         return blk
@@ -564,6 +566,6 @@ class RideIntegrator:
         Y = np.concatenate(self._pend_y)
         if not Y.shape[0]:
             return []
-        blk = self._block(self._pend_k, Y, np.concatenate(self._pend_u), np.concatenate(self._pend_b))
+        blk = self._block(self._pend_k, Y, np.concatenate(self._pend_u), int(np.concatenate(self._pend_b).sum()))
         self._pend_y, self._pend_u, self._pend_b = [], [], []
         return [blk]
