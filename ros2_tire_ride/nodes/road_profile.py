@@ -258,7 +258,8 @@ class RoadProfilePublisher(Node):
         if k1 <= k0:
             return None
         ready, self._ready_block = self._ready_block, None
-        fresh = ready is not None and ready[0] is g and ready[1] is self.road and ready[2] == (k0, k1, self.speed)
+        fresh = ready is not None and ready[0] is g and ready[1] is self.road and \
+            ready[2] == (k0, k1, self.speed, self._x0, self._k0)
         m = ready[3] if fresh else self._make_block(k0, k1)
         m.sequence = self.published
         g.k = k1
@@ -285,7 +286,7 @@ class RoadProfilePublisher(Node):
         from (grid, samples, speed, road, distance origin) has changed by then."""
         g = self.grid
         k0, k1, _ = g.next_block()
-        self._ready_block = (g, self.road, (k0, k1, self.speed), self._make_block(k0, k1))
+        self._ready_block = (g, self.road, (k0, k1, self.speed, self._x0, self._k0), self._make_block(k0, k1))
 
     def _send(self, m: RoadProfile):
         self.pub.publish(m)

@@ -92,7 +92,7 @@ def test_stamps_off_the_integration_grid_end_blocks_at_the_last_knot_before_each
     ends = np.array([b.stamps_ns()[-1] for b in blocks])
     assert np.all(np.diff(ends) == P_NS) and np.all((-ends) % P_NS == 200_000)
     # each decimated instant is D knots before an output knot: its filter window ends with a block
-    D = samples[0].y.size and integrator(model, values).fir.delay
+    D = integrator(model, values).fir.delay
     assert np.all((-(np.array([s.t_ns for s in samples]) + D * H_NS)) % P_NS == 200_000)
 
 
