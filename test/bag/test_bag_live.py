@@ -170,10 +170,11 @@ def test_live_bag_has_every_sample_of_every_stream(live):
                          for m in states])
     assert ks[0] == 1_000_000_000 and ks[-1] == int(SIM_END * 1e9) and np.all(np.diff(ks) == 500_000)
     assert all(m.bridged == 0 for m in states)
-    # the decimated samples: 200 Hz, from the start to the filter's delay before the end
+    # the decimated samples: 200 Hz, for the instants 26 ms (the filter's delay) before each multiple of
+    # 5 ms, from the first one after the start (1.004 s) to the one whose window ends with the last knot
     fs = np.array([stamp_ns(m.header.stamp) for m in forces])
-    assert fs[0] == 1_000_000_000 and np.all(np.diff(fs) == 5_000_000)
-    assert int(SIM_END * 1e9) - 30_000_000 <= fs[-1] <= int(SIM_END * 1e9) - 26_000_000
+    assert fs[0] == 1_004_000_000 and np.all(np.diff(fs) == 5_000_000)
+    assert fs[-1] == int(SIM_END * 1e9) - 26_000_000
     assert counts['/ride/contact_force'] == counts['/ride/body_acceleration'] == len(fs)
 
 
