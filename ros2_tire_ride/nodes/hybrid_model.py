@@ -3,8 +3,8 @@
 Subscribes ``road/profile`` (RoadProfile blocks) and integrates each block in
 one call of a :class:`~ros2_tire_ride.model.integrator.RideIntegrator`
 (exact discretization of the truncated modal model, the road interpolated by
-stamp).  Publishes, with the stamps of the absolute 1 / ``model.publish_rate``
-grid of ROS time (the same for every node on one clock):
+stamp).  Publishes on the absolute 1 / ``model.publish_rate`` grid of ROS
+time, so every node on one clock has the same stamps:
 
 * ``ride/state`` (RideState): every integration knot, one block per output
   period, with the speed the model used, the road's speed, and how many knots
