@@ -37,7 +37,7 @@ import numpy as np
 
 from ..cdr import IMU_ACCEL_Z, HeaderDoubles, HeaderLayout, accelerometer_imu
 from ..model.hybrid import HybridModel
-from ..model.integrator import MAX_SAMPLE_PERIOD_S, RideIntegrator, block_fault, knot_runs
+from ..model.integrator import MAX_SAMPLE_PERIOD_S, RideIntegrator, block_fault, knot_runs, runs
 from ..model.modal import DEFAULT_OUTPUTS
 from ..model.parameters import ParameterError, check_rates
 from ..model.sensors import SENSOR_OUTPUTS, SensorStream, noise_from_values, simulated_sensors
@@ -112,7 +112,7 @@ class OutputWriter:
         """The RideBlocks and decimated RideSamples of one push (a
         :class:`~ros2_tire_ride.model.integrator.PushResult`)."""
         blocks, samples = res.blocks, res.samples
-        for group in _runs(blocks, lambda a, b: a.y.shape[0] == b.y.shape[0]):
+        for group in runs(blocks, lambda run, b: run[-1].y.shape[0] == b.y.shape[0]):
             stamps, fields = ride_state_rows(group)
             self.w.write_many(self.c_state, stamps, self.state.encode_many(stamps, self.frame_id, fields))
         if self.stream is not None:
@@ -140,18 +140,6 @@ class OutputWriter:
                                              frame_id=self.frame_id), name=['suspension'],
                                position=np.array([v]), velocity=np.zeros(0), effort=np.zeros(0))
                 self.w.write(conn, t_ns, bytes(self.ts.serialize_cdr(m, JOINT_STATE_TYPE)))
-
-
-def _runs(items, together):
-    """``items`` cut into runs of consecutive ones for which ``together(previous, next)`` holds."""
-    run = []
-    for x in items:
-        if run and not together(run[-1], x):
-            yield run
-            run = []
-        run.append(x)
-    if run:
-        yield run
 
 
 @dataclass
@@ -289,14 +277,8 @@ class _RoadRun:
 
 def _shape_runs(messages, most: int = BATCH_SAMPLES):
     """``(t_ns, raw, type)`` of the road messages in runs of one byte length (at most ``most`` messages)."""
-    run = []
-    for _topic, typ, t_ns, raw in messages:
-        if run and (len(raw) != len(run[0][1]) or len(run) >= most):
-            yield run
-            run = []
-        run.append((t_ns, raw, typ))
-    if run:
-        yield run
+    return runs(((t_ns, raw, typ) for _topic, typ, t_ns, raw in messages),
+                lambda run, m: len(m[1]) == len(run[0][1]) and len(run) < most)
 
 
 def _simulate(road_bag, values, out_path, topic, storage, distro, frame_id, contact_frame_id, copy_road, log,

@@ -53,7 +53,7 @@ from .decimation import StreamingDecimator, design
 from .hybrid import HybridModel
 
 __all__ = ['RideIntegrator', 'IntegratorCounters', 'RideBlock', 'RideSample', 'PushResult', 'block_fault',
-           'knot_runs', 'MAX_SAMPLE_PERIOD_S']
+           'knot_runs', 'runs', 'MAX_SAMPLE_PERIOD_S']
 
 _GAP_FACTOR = 1.5         # a spacing above this many sample periods is a hole in the road stream
 _CACHED_SAMPLES = 65      # blocks up to this many equally spaced samples interpolate with a cached matrix
@@ -152,21 +152,30 @@ class RideSample:
         return float(self.y[self.names.index(name)])
 
 
+def runs(items, together):
+    """``items`` cut into lists of consecutive ones: ``together(run, x)`` says whether ``x`` joins the run so
+    far (a non-empty list)."""
+    run = []
+    for x in items:
+        if run and not together(run, x):
+            yield run
+            run = []
+        run.append(x)
+    if run:
+        yield run
+
+
+def _continues(run, b) -> bool:
+    a = run[-1]
+    return b.names == a.names and b.h == a.h and b.t0_ns == a.t0_ns + round(a.y.shape[0] * a.h * 1e9)
+
+
 def knot_runs(blocks):
     """RideBlocks joined where each continues the one before (its first knot one step after the other's
     last, the same outputs): ``(t0_ns, knots, names)`` per run, for consumers of consecutive knots (the
     sensor stream, one push per run)."""
-    def joined(run):
-        return run[0].t0_ns, np.concatenate([r.y for r in run]) if len(run) > 1 else run[0].y, run[0].names
-    run = []
-    for b in blocks:
-        if run and not (b.names == run[-1].names and b.h == run[-1].h
-                        and b.t0_ns == run[-1].t0_ns + round(run[-1].y.shape[0] * run[-1].h * 1e9)):
-            yield joined(run)
-            run = []
-        run.append(b)
-    if run:
-        yield joined(run)
+    for run in runs(blocks, _continues):
+        yield run[0].t0_ns, np.concatenate([r.y for r in run]) if len(run) > 1 else run[0].y, run[0].names
 
 
 @dataclass
