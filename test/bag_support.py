@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from support import kill_with_stacks
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'ride.yaml'
 BIN = Path(sys.executable).parent
@@ -87,11 +89,12 @@ class Proc:
             os.killpg(self.proc.pid, sig)
 
     def wait(self, timeout: float = 15.0) -> int:
+        """The exit status; after ``timeout`` the stacks of every thread go to the log (SIGUSR1, see
+        :func:`kill_with_stacks`) and the process is killed: -9."""
         try:
             return self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait()
+            kill_with_stacks(self.proc)
             return -9
 
     def stop(self, sig=signal.SIGINT, timeout: float = 10.0) -> int:

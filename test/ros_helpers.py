@@ -11,6 +11,8 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
+from support import kill_with_stacks
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config' / 'ride.yaml'
 BIN = Path(sys.executable).parent
@@ -71,8 +73,7 @@ class NodeProcess:
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
+                kill_with_stacks(self.proc)
         self.log.close()
         return self.proc.returncode
 

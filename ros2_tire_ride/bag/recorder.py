@@ -87,8 +87,10 @@ class _Stop:
         self.signal = signum
 
     def install(self):
+        import faulthandler
         signal.signal(signal.SIGINT, self)
         signal.signal(signal.SIGTERM, self)
+        faulthandler.register(signal.SIGUSR1, all_threads=True)     # every thread's stack, as a node's
 
 
 class BagRecorder:

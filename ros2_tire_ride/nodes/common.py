@@ -202,6 +202,7 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
     and timers stopped, LEAVING sent on /lockstep) before the context goes, so
     nothing publishes into a dead context.  A teardown longer than
     :data:`TEARDOWN_S` dumps every thread's stack to stderr and exits 1.
+    SIGUSR1 dumps every thread's stack to stderr at any time (the node goes on).
     """
     import signal
 
@@ -222,6 +223,10 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         print(f'error: {str(exc).splitlines()[0]}', file=sys.stderr)
         return 2
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # SIGUSR1 prints every thread's stack to stderr, at once, whatever the main thread is blocked in (the
+    # handler is faulthandler's, in C): what a supervisor sends a node that did not stop, before SIGKILL
+    import faulthandler
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     node = None
     try:
         try:
@@ -242,7 +247,6 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         # a bound on the teardown: the middleware has hung in it (once in about twenty live runs on one
         # core beside a busy loop, after the node had logged its end); then every thread's stack goes to
         # stderr, where the hang is, and the process exits 1 (faulthandler's own thread: no GIL needed)
-        import faulthandler
         faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
         try:
             if node is not None:
@@ -253,6 +257,7 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
             faulthandler.cancel_dump_traceback_later()
         for s, h in old.items():
             signal.signal(s, h)
+        faulthandler.unregister(signal.SIGUSR1)
     return 0
 
 

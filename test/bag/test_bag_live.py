@@ -76,8 +76,9 @@ def live(tmp_path_factory):
         rec = procs.pop('rec')
         assert rec.stop(timeout=60.0) == 0, rec.output()
         assert 'messages in' in rec.output()
-        rcs = _stop_all({k: procs.pop(k) for k in ('road', 'hybrid', 'spectral')})
-        assert rcs == {'road': 0, 'hybrid': 0, 'spectral': 0}
+        nodes = {k: procs.pop(k) for k in ('road', 'hybrid', 'spectral')}
+        rcs = _stop_all(nodes)
+        assert rcs == {'road': 0, 'hybrid': 0, 'spectral': 0}, (rcs, _outputs(nodes))
     finally:
         _stop_all(procs)
     return bag
@@ -106,8 +107,9 @@ def replay(tmp_path_factory, live):
         procs.pop('play').stop()
         rec = procs.pop('rec')                     # first, as above
         assert rec.stop(timeout=60.0) == 0, rec.output()
-        rcs = _stop_all({k: procs.pop(k) for k in ('hybrid', 'whatif')})
-        assert rcs == {'hybrid': 0, 'whatif': 0}
+        nodes = {k: procs.pop(k) for k in ('hybrid', 'whatif')}
+        rcs = _stop_all(nodes)
+        assert rcs == {'hybrid': 0, 'whatif': 0}, (rcs, _outputs(nodes))
     finally:
         _stop_all(procs)
     return out, player.output()

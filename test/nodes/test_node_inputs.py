@@ -165,3 +165,44 @@ def test_a_hung_teardown_dumps_the_stacks_and_exits():
     assert p.returncode == 1, (p.returncode, err)
     assert time.monotonic() - t0 >= 2.0
     assert 'Timeout (0:00:02)!' in err and 'in destroy_node' in err and 'in run_node' in err, err
+
+
+STUCK_CALLBACK = r'''
+import sys, threading, time
+import rclpy.node
+from ros2_tire_ride.nodes import common
+
+class Stuck(rclpy.node.Node):
+    def __init__(self):
+        super().__init__('stuck_in_a_callback')
+        self.create_timer(0.05, self.on_timer)
+
+    def on_timer(self):
+        print('stuck', flush=True)
+        threading.Event().wait()          # blocked in C, the GIL released: no Python signal handler runs
+
+sys.exit(common.run_node(Stuck, sys.argv))
+'''
+
+
+def test_sigusr1_dumps_the_stacks_of_a_node_stuck_in_a_callback():
+    """A node whose spin loop is blocked (a callback that never returns) cannot act on SIGINT; SIGUSR1 still
+    prints every thread's stack, the blocked callback in it, and the node goes on (what the tests' process
+    helpers send before a SIGKILL, so the log says where a node hung)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    p = subprocess.Popen([sys.executable, '-c', STUCK_CALLBACK], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    try:
+        assert p.stdout.readline().strip() == 'stuck'
+        p.send_signal(signal.SIGINT)
+        p.send_signal(signal.SIGUSR1)
+        with pytest.raises(subprocess.TimeoutExpired):
+            p.wait(3.0)                   # neither signal ended it
+        p.kill()
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert 'in on_timer' in err and 'in run_node' in err, err
