@@ -10,6 +10,7 @@ physical model it implies) and refuses it through the normal
 from __future__ import annotations
 
 import math
+import signal
 import sys
 from collections.abc import Callable, Iterable
 
@@ -191,8 +192,57 @@ def release_node(node) -> None:
         node._pool.shutdown(wait=False, cancel_futures=True)
 
 
-#: longest teardown of a node after its spin loop (s), then its threads' stacks are dumped and it exits 1
+#: longest stop of a node (s), from the first SIGINT or SIGTERM or the end of its spin loop, whichever comes
+#: first; then its threads' stacks are dumped and it exits 1
 TEARDOWN_S = 20.0
+
+
+class _StopBound:
+    """:data:`TEARDOWN_S` for the process to exit, counted from :meth:`arm` or from the first SIGINT or
+    SIGTERM, then faulthandler dumps every thread's stack to stderr and exits 1 (its own C thread: no GIL
+    needed).  A signal is seen by a thread reading the signal wakeup fd (written by the C handler), so the
+    bound starts even if the main thread, which runs the Python handlers, is blocked in C and never
+    gets to them.  The middleware has hung in a node's teardown (once in about twenty live runs on one core
+    beside a busy loop, after the node had logged its end); then the stacks say where."""
+
+    def __init__(self):
+        import faulthandler
+        import os
+        import threading
+        self._fh, self._os = faulthandler, os
+        self._lock = threading.Lock()
+        self._armed = False
+        self._r, self._w = os.pipe()
+        os.set_blocking(self._w, False)
+        self._old_fd = signal.set_wakeup_fd(self._w, warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._watch, name='stop_bound', daemon=True)
+        self._thread.start()
+
+    def _watch(self):
+        while True:
+            b = self._os.read(self._r, 1)
+            if not b or b[0] == 0:               # closed (0: see close)
+                return
+            if b[0] in (signal.SIGINT, signal.SIGTERM):
+                self.arm()
+                return
+
+    def arm(self):
+        with self._lock:
+            if not self._armed:
+                self._fh.dump_traceback_later(TEARDOWN_S, exit=True)
+                self._armed = True
+
+    def close(self):
+        """The process is about to return: no bound any more, the wakeup fd as it was."""
+        with self._lock:
+            self._fh.cancel_dump_traceback_later()
+            self._armed = True                   # (the watcher must not arm it again)
+        signal.set_wakeup_fd(self._old_fd)
+        self._os.write(self._w, b'\0')
+        self._thread.join(timeout=1.0)
+        self._os.close(self._r)
+        self._os.close(self._w)
 
 
 def run_node(factory: Callable[[], Node], args=None) -> int:
@@ -200,11 +250,12 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
 
     SIGINT and SIGTERM end the spin loop; the node is destroyed (its threads
     and timers stopped, LEAVING sent on /lockstep) before the context goes, so
-    nothing publishes into a dead context.  A teardown longer than
-    :data:`TEARDOWN_S` dumps every thread's stack to stderr and exits 1.
-    SIGUSR1 dumps every thread's stack to stderr at any time (the node goes on).
+    nothing publishes into a dead context.  A stop longer than
+    :data:`TEARDOWN_S` from the signal dumps every thread's stack to stderr
+    and exits 1 (:class:`_StopBound`).  SIGUSR1 dumps every thread's stack to
+    stderr at any time (the node goes on).
     """
-    import signal
+    import faulthandler
 
     from rclpy.signals import SignalHandlerOptions
     stop = []
@@ -223,9 +274,9 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         print(f'error: {str(exc).splitlines()[0]}', file=sys.stderr)
         return 2
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    bound = _StopBound()
     # SIGUSR1 prints every thread's stack to stderr, at once, whatever the main thread is blocked in (the
     # handler is faulthandler's, in C): what a supervisor sends a node that did not stop, before SIGKILL
-    import faulthandler
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     node = None
     try:
@@ -240,21 +291,19 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         # timeout is reliable, so the loop is ours
         while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=0.1)
+        bound.arm()
         executor.remove_node(node)
     except KeyboardInterrupt:
         pass
     finally:
-        # a bound on the teardown: the middleware has hung in it (once in about twenty live runs on one
-        # core beside a busy loop, after the node had logged its end); then every thread's stack goes to
-        # stderr, where the hang is, and the process exits 1 (faulthandler's own thread: no GIL needed)
-        faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
+        bound.arm()
         try:
             if node is not None:
                 node.destroy_node()
             if rclpy.ok():
                 rclpy.try_shutdown()
         finally:
-            faulthandler.cancel_dump_traceback_later()
+            bound.close()
         for s, h in old.items():
             signal.signal(s, h)
         faulthandler.unregister(signal.SIGUSR1)

@@ -171,6 +171,7 @@ STUCK_CALLBACK = r'''
 import sys, threading, time
 import rclpy.node
 from ros2_tire_ride.nodes import common
+common.TEARDOWN_S = 2.0
 
 class Stuck(rclpy.node.Node):
     def __init__(self):
@@ -185,24 +186,46 @@ sys.exit(common.run_node(Stuck, sys.argv))
 '''
 
 
-def test_sigusr1_dumps_the_stacks_of_a_node_stuck_in_a_callback():
-    """A node whose spin loop is blocked (a callback that never returns) cannot act on SIGINT; SIGUSR1 still
-    prints every thread's stack, the blocked callback in it, and the node goes on (what the tests' process
-    helpers send before a SIGKILL, so the log says where a node hung)."""
+def _stuck_node():
     import os
-    import signal
     import subprocess
     import sys
     p = subprocess.Popen([sys.executable, '-c', STUCK_CALLBACK], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    assert p.stdout.readline().strip() == 'stuck'
+    return p
+
+
+def test_sigusr1_dumps_the_stacks_of_a_node_stuck_in_a_callback():
+    """SIGUSR1 prints every thread's stack, the blocked callback in it, and the node goes on: what the tests'
+    process helpers send before a SIGKILL, so that the log says where a node hung."""
+    import signal
+    import subprocess
+    p = _stuck_node()
     try:
-        assert p.stdout.readline().strip() == 'stuck'
-        p.send_signal(signal.SIGINT)
         p.send_signal(signal.SIGUSR1)
         with pytest.raises(subprocess.TimeoutExpired):
-            p.wait(3.0)                   # neither signal ended it
+            p.wait(3.0)                   # (the signal did not end it)
         p.kill()
         _, err = p.communicate(timeout=60)
     finally:
         p.kill()
     assert 'in on_timer' in err and 'in run_node' in err, err
+
+
+def test_a_node_stuck_in_a_callback_still_stops_within_the_bound():
+    """A node whose spin loop is blocked (a callback that never returns, in C) never runs its Python signal
+    handler; the stop is bounded from the signal all the same (common.TEARDOWN_S, 2 s here): the stacks,
+    the blocked callback in them, and exit status 1, instead of waiting for a SIGKILL."""
+    import signal
+    import time
+    p = _stuck_node()
+    try:
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 1, (p.returncode, err)
+    assert time.monotonic() - t0 >= 2.0
+    assert 'Timeout (0:00:02)!' in err and 'in on_timer' in err, err
