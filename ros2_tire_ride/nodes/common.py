@@ -234,9 +234,10 @@ class _StopBound:
                 self._armed = True
 
     def close(self):
-        """The process is about to return: no bound any more, the wakeup fd as it was."""
+        """The wakeup fd as it was, the watcher gone; the bound, once armed, stays: it covers the exit of
+        the process too (Python's finalization, where the middleware's objects are destroyed, until
+        faulthandler itself is finalized at its end)."""
         with self._lock:
-            self._fh.cancel_dump_traceback_later()
             self._armed = True                   # (the watcher must not arm it again)
         signal.set_wakeup_fd(self._old_fd)
         self._os.write(self._w, b'\0')
@@ -246,14 +247,15 @@ class _StopBound:
 
 
 def run_node(factory: Callable[[], Node], args=None) -> int:
-    """init, spin an EventsExecutor, shutdown.  A bad startup parameter exits 2 with its message.
+    """init, spin an EventsExecutor, shutdown: a node process's main (its return is the exit status, and the
+    process's exit follows).  A bad startup parameter exits 2 with its message.
 
     SIGINT and SIGTERM end the spin loop; the node is destroyed (its threads
     and timers stopped, LEAVING sent on /lockstep) before the context goes, so
     nothing publishes into a dead context.  A stop longer than
-    :data:`TEARDOWN_S` from the signal dumps every thread's stack to stderr
-    and exits 1 (:class:`_StopBound`).  SIGUSR1 dumps every thread's stack to
-    stderr at any time (the node goes on).
+    :data:`TEARDOWN_S` from the signal, the process's exit included, dumps
+    every thread's stack to stderr and exits 1 (:class:`_StopBound`).
+    SIGUSR1 dumps every thread's stack to stderr at any time (the node goes on).
     """
     import faulthandler
 
@@ -306,7 +308,6 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
             bound.close()
         for s, h in old.items():
             signal.signal(s, h)
-        faulthandler.unregister(signal.SIGUSR1)
     return 0
 
 

@@ -127,10 +127,14 @@ def test_a_road_in_millimetres_read_as_metres_is_said_once_with_the_numbers(ros)
 
 
 HUNG_TEARDOWN = r'''
-import sys, time
+import atexit, sys, time
 import rclpy.node
 from ros2_tire_ride.nodes import common
 common.TEARDOWN_S = 2.0
+WHERE = sys.argv[1]
+
+def hang_at_exit():
+    time.sleep(3600)                   # as the middleware's objects could, destroyed at the exit
 
 class Hangs(rclpy.node.Node):
     def __init__(self):
@@ -138,23 +142,29 @@ class Hangs(rclpy.node.Node):
         print('spinning', flush=True)
 
     def destroy_node(self):
-        time.sleep(3600)               # as the middleware once hung in it
+        if WHERE == 'destroy_node':
+            time.sleep(3600)           # as the middleware once hung in it
+        super().destroy_node()
 
-sys.exit(common.run_node(Hangs, sys.argv))
+if WHERE == 'exit':
+    atexit.register(hang_at_exit)
+sys.exit(common.run_node(Hangs, sys.argv[:1]))
 '''
 
 
-def test_a_hung_teardown_dumps_the_stacks_and_exits():
-    """run_node bounds the teardown after the spin loop (common.TEARDOWN_S): a node whose destruction hangs
-    (the middleware once did, after the road publisher had logged its end) prints every thread's stack, the
-    hang in it, and exits 1 instead of waiting for a SIGKILL."""
+@pytest.mark.parametrize('where, hang', [('destroy_node', 'in destroy_node'), ('exit', 'in hang_at_exit')])
+def test_a_hung_teardown_dumps_the_stacks_and_exits(where, hang):
+    """run_node bounds the stop (common.TEARDOWN_S from the signal): a node whose destruction hangs (the
+    middleware once did, after the road publisher had logged its end), or whose process hangs in its exit
+    after run_node has returned, prints every thread's stack, the hang in it, and exits 1 instead of waiting
+    for a SIGKILL."""
     import os
     import signal
     import subprocess
     import sys
     import time
-    p = subprocess.Popen([sys.executable, '-c', HUNG_TEARDOWN], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    p = subprocess.Popen([sys.executable, '-c', HUNG_TEARDOWN, where], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
     try:
         assert p.stdout.readline().strip() == 'spinning'
         t0 = time.monotonic()
@@ -164,7 +174,7 @@ def test_a_hung_teardown_dumps_the_stacks_and_exits():
         p.kill()
     assert p.returncode == 1, (p.returncode, err)
     assert time.monotonic() - t0 >= 2.0
-    assert 'Timeout (0:00:02)!' in err and 'in destroy_node' in err and 'in run_node' in err, err
+    assert 'Timeout (0:00:02)!' in err and hang in err, err
 
 
 STUCK_CALLBACK = r'''
