@@ -280,7 +280,7 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
     # SIGUSR1 prints every thread's stack to stderr, at once, whatever the main thread is blocked in (the
     # handler is faulthandler's, in C): what a supervisor sends a node that did not stop, before SIGKILL
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    node = None
+    node = executor = None
     try:
         try:
             node = factory()
@@ -293,13 +293,17 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         # timeout is reliable, so the loop is ours
         while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=0.1)
-        bound.arm()
-        executor.remove_node(node)
     except KeyboardInterrupt:
         pass
     finally:
         bound.arm()
         try:
+            # the executor first: it lets go of the node's subscriptions, timers and services now (remove_node
+            # only queues that for a next spin, and the executor's destructor, at run_node's return, would do it
+            # after the context's shutdown), so that destroy_node destroys them at once, the context still up
+            if executor is not None:
+                executor.shutdown()
+                executor = None
             if node is not None:
                 node.destroy_node()
             if rclpy.ok():

@@ -239,3 +239,51 @@ def test_a_node_stuck_in_a_callback_still_stops_within_the_bound():
     assert p.returncode == 1, (p.returncode, err)
     assert time.monotonic() - t0 >= 2.0
     assert 'Timeout (0:00:02)!' in err and 'in on_timer' in err, err
+
+
+DESTROYED_AT_ONCE = r'''
+import sys, threading, time
+import rclpy.node
+from std_msgs.msg import String
+from ros2_tire_ride.nodes import common
+
+class Listens(rclpy.node.Node):
+    def __init__(self):
+        super().__init__('listens')
+        self.create_subscription(String, '/destroyed_at_once', lambda m: None, 10)
+        self.watch = rclpy.node.Node('watch')             # the graph as another node sees it
+        self.create_timer(0.5, lambda: print('spinning', self.watch.count_subscribers('/destroyed_at_once'),
+                                             flush=True))
+
+    def destroy_node(self):
+        super().destroy_node()
+        time.sleep(1.0)                                    # (discovery: the removal reaches the graph)
+        print('after destroy_node', self.watch.count_subscribers('/destroyed_at_once'), flush=True)
+        self.watch.destroy_node()
+
+sys.exit(common.run_node(Listens, sys.argv))
+'''
+
+
+def test_destroy_node_destroys_the_subscriptions_at_once():
+    """run_node shuts the executor down before it destroys the node: the executor lets go of the node's
+    subscriptions (``remove_node`` alone only queues that for a next spin that never comes, and the
+    executor's destructor at the process's exit did it, after the context's shutdown), so destroy_node
+    destroys them there and then, while the context is up."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    p = subprocess.Popen([sys.executable, '-c', DESTROYED_AT_ONCE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    try:
+        t_end = time.monotonic() + 60.0
+        while p.stdout.readline().split() != ['spinning', '1']:      # until the graph shows the subscription
+            assert time.monotonic() < t_end and p.poll() is None, p.stderr.read() if p.poll() is not None else ''
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 0, (p.returncode, err)
+    assert 'after destroy_node 0' in out, (out, err)
