@@ -25,6 +25,7 @@ import yaml
 from ros2_tire_ride.bag.analyze import analyze_bag, ride_blocks
 from ros2_tire_ride.bag.reader import BagReader, stamp_ns
 from ros2_tire_ride.bag.simulate import simulate_bag
+from ros2_tire_ride.launcher import suite_publishers
 from ros2_tire_ride.model.analyzer import RideAnalyzer
 from ros2_tire_ride.model.decimation import REJECTION_DB, RIPPLE_DB
 from ros2_tire_ride.model.parameters import load_parameter_file
@@ -60,9 +61,12 @@ def live(tmp_path_factory):
     bag = d / 'live'
     procs = {}
     try:
-        # the recorder joins the lockstep once it has matched the nodes' outputs, as the suite's does
-        procs['rec'] = Proc(ride_bag_cmd('record', '-o', bag, '--use-sim-time', '--wait-for-publishers',
-                                         '/ride/state', '/ride/statistics'), d / 'rec.log')
+        # the recorder joins the lockstep once it has matched every node's outputs, as the suite's does (with
+        # fewer, the lockstep's settling second is only a margin: on one loaded core the first road block went
+        # out before the recorder had discovered the road publisher)
+        waits = [f'{t}:{n}' for t, n in suite_publishers(load_parameter_file(CONFIG), observer=False).items()]
+        procs['rec'] = Proc(ride_bag_cmd('record', '-o', bag, '--use-sim-time', '--wait-for-publishers', *waits),
+                            d / 'rec.log')
         procs['spectral'] = Proc(node_cmd('spectral_analysis_node', '-p', 'use_sim_time:=true',
                                           '-p', f'spectral.window:={WINDOW}'), d / 'spectral.log')
         procs['hybrid'] = Proc(node_cmd('hybrid_model_node', '-p', 'use_sim_time:=true'), d / 'hybrid.log')
@@ -90,10 +94,11 @@ def replay(tmp_path_factory, live):
     out = d / 'replayed'
     procs = {}
     try:
-        procs['rec'] = Proc(ride_bag_cmd('record', '-o', out, '--use-sim-time', '/road/profile', '/ride/state',
-                                         '/ride/contact_force', '/ride/body_acceleration', '/whatif/ride/state',
-                                         '/diagnostics', '--wait-for-publishers', '/ride/state',
-                                         '/whatif/ride/state'), d / 'rec.log')
+        # (waiting for every publisher of what it records, as the live recorder above)
+        recorded = {'/road/profile': 1, '/ride/state': 1, '/ride/contact_force': 1, '/ride/body_acceleration': 1,
+                    '/whatif/ride/state': 1, '/diagnostics': 2}
+        procs['rec'] = Proc(ride_bag_cmd('record', '-o', out, '--use-sim-time', *recorded, '--wait-for-publishers',
+                                         *(f'{t}:{n}' for t, n in recorded.items())), d / 'rec.log')
         procs['hybrid'] = Proc(node_cmd('hybrid_model_node', '-p', 'use_sim_time:=true'), d / 'hybrid.log')
         procs['whatif'] = Proc(node_cmd('hybrid_model_node', '-r', '__ns:=/whatif', '-r', 'road/profile:=/road/profile',
                                         '-p', 'use_sim_time:=true',
