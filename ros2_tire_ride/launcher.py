@@ -342,6 +342,7 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
     finally:
         if reporter is not None:
             reporter.leave()
+        ex.shutdown()                   # lets go of the node's entities, so that destroy_node destroys them (run_node)
         node.destroy_node()
         rclpy.try_shutdown()
     stats = got['stats']

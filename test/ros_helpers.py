@@ -139,7 +139,7 @@ class Probe:
     def destroy(self):
         if self.reporter is not None:
             self.reporter.leave()
-        self.executor.remove_node(self.node)
+        self.executor.shutdown()        # (as run_node: remove_node would leave the node's entities alive)
         self.node.destroy_node()
 
 

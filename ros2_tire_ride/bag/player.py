@@ -158,6 +158,7 @@ def run_play(opts, ros_args) -> int:
         except Exception as exc:  # noqa: BLE001
             raise BagError(opts.bag, f'cannot start ROS: {exc}') from None
         node = Node(opts.node_name)
+        executor = None
         try:
             pubs = {name: node.create_publisher(cls, remaps.get(name, name), _qos(t.qos))
                     for name, (cls, t) in classes.items()}
@@ -227,6 +228,8 @@ def run_play(opts, ros_args) -> int:
                   + (f'; stopped by {signal.Signals(stop.signal).name}' if stop.signal else ''), flush=True)
             return 0
         finally:
+            if executor is not None:
+                executor.shutdown()     # lets go of the node's entities, so that destroy_node destroys them (run_node)
             node.destroy_node()
             if rclpy.ok():
                 rclpy.try_shutdown()

@@ -375,8 +375,8 @@ def run_record(opts, ros_args) -> int:
                 writer.abort()
         raise
     finally:
-        if executor is not None and rec is not None:
-            executor.remove_node(rec.node)
+        if executor is not None:
+            executor.shutdown()         # lets go of the node's entities, so that destroy destroys them (run_node)
         if rec is not None:
             rec.destroy()
         if rclpy.ok():
