@@ -152,33 +152,45 @@ sys.exit(common.run_node(Hangs, sys.argv[:1]))
 '''
 
 
-@pytest.mark.parametrize('where, hang', [('destroy_node', 'in destroy_node'), ('exit', 'in hang_at_exit')])
+def _script_node(script: str, *args: str):
+    """``python -c script args`` (a node of run_node's), its output piped."""
+    import os
+    import subprocess
+    import sys
+    return subprocess.Popen([sys.executable, '-c', script, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+
+
+def _assert_bounded_stop(p, *hang: str):
+    """SIGINT to ``p`` (a script node with common.TEARDOWN_S = 2): it exits 1 no sooner than 2 s later, with
+    faulthandler's timeout and each of ``hang`` (where it hung) in the stacks on stderr."""
+    import signal
+    import time
+    try:
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+    finally:
+        p.kill()
+    assert p.returncode == 1, (p.returncode, err)
+    assert time.monotonic() - t0 >= 2.0
+    assert 'Timeout (0:00:02)!' in err and all(h in err for h in hang), err
+
+
+@pytest.mark.parametrize('where, hang', [('destroy_node', ('in destroy_node', 'in run_node')),
+                                         ('exit', ('in hang_at_exit',))])
 def test_a_hung_teardown_dumps_the_stacks_and_exits(where, hang):
     """run_node bounds the stop (common.TEARDOWN_S from the signal): a node whose destruction hangs (the
     middleware once did, after the road publisher had logged its end), or whose process hangs in its exit
     after run_node has returned, prints every thread's stack, the hang in it, and exits 1 instead of waiting
     for a SIGKILL."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-    p = subprocess.Popen([sys.executable, '-c', HUNG_TEARDOWN, where], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
-    try:
-        assert p.stdout.readline().strip() == 'spinning'
-        t0 = time.monotonic()
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=120)
-    finally:
-        p.kill()
-    assert p.returncode == 1, (p.returncode, err)
-    assert time.monotonic() - t0 >= 2.0
-    assert 'Timeout (0:00:02)!' in err and hang in err, err
+    p = _script_node(HUNG_TEARDOWN, where)
+    assert p.stdout.readline().strip() == 'spinning'
+    _assert_bounded_stop(p, *hang)
 
 
 STUCK_CALLBACK = r'''
-import sys, threading, time
+import sys, threading
 import rclpy.node
 from ros2_tire_ride.nodes import common
 common.TEARDOWN_S = 2.0
@@ -197,11 +209,7 @@ sys.exit(common.run_node(Stuck, sys.argv))
 
 
 def _stuck_node():
-    import os
-    import subprocess
-    import sys
-    p = subprocess.Popen([sys.executable, '-c', STUCK_CALLBACK], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    p = _script_node(STUCK_CALLBACK)
     assert p.stdout.readline().strip() == 'stuck'
     return p
 
@@ -227,22 +235,11 @@ def test_a_node_stuck_in_a_callback_still_stops_within_the_bound():
     """A node whose spin loop is blocked (a callback that never returns, in C) never runs its Python signal
     handler; the stop is bounded from the signal all the same (common.TEARDOWN_S, 2 s here): the stacks,
     the blocked callback in them, and exit status 1, instead of waiting for a SIGKILL."""
-    import signal
-    import time
-    p = _stuck_node()
-    try:
-        t0 = time.monotonic()
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-    finally:
-        p.kill()
-    assert p.returncode == 1, (p.returncode, err)
-    assert time.monotonic() - t0 >= 2.0
-    assert 'Timeout (0:00:02)!' in err and 'in on_timer' in err, err
+    _assert_bounded_stop(_stuck_node(), 'in on_timer')
 
 
 DESTROYED_AT_ONCE = r'''
-import sys, threading, time
+import sys, time
 import rclpy.node
 from std_msgs.msg import String
 from ros2_tire_ride.nodes import common
@@ -270,13 +267,9 @@ def test_destroy_node_destroys_the_subscriptions_at_once():
     subscriptions (``remove_node`` alone only queues that for a next spin that never comes, and the
     executor's destructor at the process's exit did it, after the context's shutdown), so destroy_node
     destroys them there and then, while the context is up."""
-    import os
     import signal
-    import subprocess
-    import sys
     import time
-    p = subprocess.Popen([sys.executable, '-c', DESTROYED_AT_ONCE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    p = _script_node(DESTROYED_AT_ONCE)
     try:
         t_end = time.monotonic() + 60.0
         while p.stdout.readline().split() != ['spinning', '1']:      # until the graph shows the subscription
