@@ -83,24 +83,22 @@ def ride_state_arrays(block):
     return out
 
 
-def ride_state_rows(blocks) -> tuple:
-    """(stamps ns, fields) of RideBlocks of one length for :meth:`~ros2_tire_ride.cdr.HeaderLayout.encode_many`:
-    the scalars and arrays of each block, a field as K values or a (K, n) array (the values
-    :func:`ride_state_scalars` and :func:`ride_state_arrays` give each block)."""
+def ride_state_rows(batch, i: int, j: int) -> tuple:
+    """(stamps ns, fields) of the blocks i .. j-1, of one length, of a
+    :class:`~ros2_tire_ride.model.integrator.RideBlocks` for :meth:`~ros2_tire_ride.cdr.HeaderLayout.encode_many`:
+    a field as j - i values or a (j - i, knots) array (the values :func:`ride_state_scalars` and
+    :func:`ride_state_arrays` give each block)."""
     import numpy as np
-    dtypes = {'sequence': np.uint64, 'bridged': np.uint32}
-    out = {f: np.array([getattr(b, attr) for b in blocks], dtypes.get(f, float))
-           for f, (attr, _kind) in _STATE_SCALARS.items()}
-    if any(b.names != blocks[0].names for b in blocks):
-        arrays = np.stack([ride_state_arrays(b) for b in blocks])          # K x sequences x knots
-        for i, field in enumerate(STATE_SEQUENCES):
-            out[field] = np.ascontiguousarray(arrays[:, i])
-    else:
-        Y = np.stack([b.y for b in blocks])                                  # K x knots x outputs
-        out[STATE_SEQUENCES[0]] = np.stack([b.u for b in blocks]).astype(float)
-        for field, j in zip(STATE_SEQUENCES[1:], _columns(tuple(blocks[0].names))):
-            out[field] = np.ascontiguousarray(Y[:, :, j])
-    return np.array([b.t0_ns for b in blocks], np.int64), out
+    k = j - i
+    a, b = (int(batch.ends[i - 1]) if i else 0), int(batch.ends[j - 1])
+    Y = batch.y[a:b].reshape(k, (b - a) // k, -1)                        # K x knots x outputs
+    out = {'sample_period': np.full(k, float(batch.h)), 'sequence': batch.sequences[i:j].astype(np.uint64),
+           'speed': np.full(k, float(batch.speed)), 'omega_bar': np.full(k, float(batch.omega_bar)),
+           'road_speed': np.full(k, float(batch.road_speed)), 'bridged': batch.bridged[i:j].astype(np.uint32),
+           STATE_SEQUENCES[0]: batch.u[a:b].reshape(k, -1).astype(float)}
+    for field, c in zip(STATE_SEQUENCES[1:], _columns(tuple(batch.names))):
+        out[field] = np.ascontiguousarray(Y[:, :, c])
+    return np.asarray(batch.t0_ns[i:j], np.int64), out
 
 
 def block_last_ns(t0_ns: int, n: int, sample_period: float) -> int:

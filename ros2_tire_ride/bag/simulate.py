@@ -109,21 +109,20 @@ class OutputWriter:
                                      accelerometer_imu(frames[name], var)))
 
     def write(self, res) -> None:
-        """The RideBlocks and decimated RideSamples of one push (a
-        :class:`~ros2_tire_ride.model.integrator.PushResult`)."""
-        blocks, samples = res.blocks, res.samples
-        for group in runs(blocks, lambda run, b: run[-1].y.shape[0] == b.y.shape[0]):
-            stamps, fields = ride_state_rows(group)
-            self.w.write_many(self.c_state, stamps, self.state.encode_many(stamps, self.frame_id, fields))
+        """The ride blocks and decimated samples of one push (a
+        :class:`~ros2_tire_ride.model.integrator.PushResult`), as arrays."""
+        for batch in res.batches:
+            for i, j in batch.equal_runs():
+                stamps, fields = ride_state_rows(batch, i, j)
+                self.w.write_many(self.c_state, stamps, self.state.encode_many(stamps, self.frame_id, fields))
         if self.stream is not None:
-            for t0_ns, y, names in knot_runs(blocks):
+            for t0_ns, y, names in knot_runs(res.batches):
                 stamps, values = self.stream.push_arrays(t0_ns, y, names)
                 if stamps.size:
                     self._readings(stamps, values)
-        if samples:
-            names = samples[0].names
-            stamps = np.array([s.t_ns for s in samples], np.int64)
-            Y = np.array([s.y for s in samples])
+        stamps = res.sample_ns
+        if stamps.size:
+            Y, names = res.sample_y, res.names
             tx, tz, a_s = (Y[:, names.index(n)] for n in ('T_x', 'T_z', 'a_s'))
             self.w.write_many(self.c_force, stamps, self.force.messages(stamps, {0: tx, 2: tz}))
             self.w.write_many(self.c_accel, stamps, self.accel.messages(stamps, {2: a_s}))

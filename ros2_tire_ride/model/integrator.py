@@ -14,7 +14,10 @@ offline ``tire-ride bag simulate``: both feed it the road blocks of the
   and T an output knot: the knot at, or for stamps off the integration grid
   the last before, a multiple of P in absolute time.  So several nodes fed the
   same clock (four corners of a vehicle) publish the same stamps, and the
-  partition does not depend on how the road was cut into messages.  Beside
+  partition does not depend on how the road was cut into messages.  A push
+  returns its blocks as arrays (:class:`RideBlocks`: the consecutive blocks
+  of a run at once, for ``bag simulate``'s batches) and one by one
+  (:attr:`PushResult.blocks`, for the node's messages).  Beside
   them, the anti-aliased single samples (:class:`RideSample`,
   :mod:`~ros2_tire_ride.model.decimation`), one per output period, stamped
   with the instant they represent: the knot D steps (the filter's group
@@ -52,12 +55,13 @@ import numpy as np
 from .decimation import StreamingDecimator, design
 from .hybrid import HybridModel
 
-__all__ = ['RideIntegrator', 'IntegratorCounters', 'RideBlock', 'RideSample', 'PushResult', 'block_fault',
-           'knot_runs', 'runs', 'MAX_SAMPLE_PERIOD_S']
+__all__ = ['RideIntegrator', 'IntegratorCounters', 'RideBlock', 'RideBlocks', 'RideSample', 'PushResult',
+           'block_fault', 'knot_runs', 'runs', 'MAX_SAMPLE_PERIOD_S']
 
 _GAP_FACTOR = 1.5         # a spacing above this many sample periods is a hole in the road stream
 _CACHED_SAMPLES = 65      # blocks up to this many equally spaced samples interpolate with a cached matrix
 _NO_BRIDGE = np.zeros(256, bool)
+_FIRST = np.zeros(1, np.int64)      # the start of a single block
 #: Longest sample period of a road block, s: the largest model.max_gap (a period above max_gap restarts the
 #: run at every sample); beyond it a block is not a road stream (its stamps would overflow int64 ns).
 MAX_SAMPLE_PERIOD_S = 3600.0
@@ -152,6 +156,65 @@ class RideSample:
         return float(self.y[self.names.index(name)])
 
 
+@dataclass
+class RideBlocks:
+    """Consecutive RideBlocks of one run, as arrays: the knots of several output periods at once.
+
+    ``y`` (knots x outputs) and ``u`` (knots) hold every knot of the blocks in
+    order; block i is rows ``ends[i-1] .. ends[i]`` (from 0 for i = 0), stamped
+    ``t0_ns[i]`` (its first knot, ns), with ``bridged[i]`` bridged knots;
+    ``sequence`` counts the knots emitted before the first block.  ``h``,
+    ``names``, ``speed``, ``omega_bar`` and ``road_speed`` are those of every
+    block (see :class:`RideBlock`).
+    """
+
+    t0_ns: np.ndarray
+    ends: np.ndarray
+    bridged: np.ndarray
+    h: float
+    y: np.ndarray
+    u: np.ndarray
+    names: tuple
+    speed: float
+    omega_bar: float
+    road_speed: float
+    sequence: int
+
+    def __len__(self) -> int:
+        return self.ends.size
+
+    @property
+    def starts(self) -> np.ndarray:
+        return np.concatenate(([0], self.ends[:-1]))
+
+    @property
+    def sequences(self) -> np.ndarray:
+        """Each block's ``sequence`` (knots emitted before it)."""
+        return self.sequence + self.starts
+
+    def blocks(self) -> list:
+        """The same knots as one :class:`RideBlock` per output period."""
+        if self.ends.size == 1:
+            return [RideBlock(int(self.t0_ns[0]), self.h, self.y, self.u, self.names, self.speed, self.omega_bar,
+                              self.road_speed, int(self.bridged[0]), self.sequence)]
+        return [RideBlock(t0, self.h, self.y[a:b], self.u[a:b], self.names, self.speed, self.omega_bar,
+                          self.road_speed, n_bridged, self.sequence + a)
+                for t0, a, b, n_bridged in zip(self.t0_ns.tolist(), self.starts.tolist(), self.ends.tolist(),
+                                               self.bridged.tolist())]
+
+    def equal_runs(self):
+        """``(i, j)`` of the runs of blocks i .. j-1 of one length, in order (for messages encoded at once)."""
+        lengths = np.diff(self.ends, prepend=0)
+        cuts = np.flatnonzero(np.diff(lengths)) + 1
+        edges = [0, *cuts.tolist(), lengths.size]
+        return list(zip(edges[:-1], edges[1:]))
+
+    def last_ns(self) -> int:
+        """The stamp one step after the last knot (where a continuing run's first knot sits)."""
+        n_last = int(self.ends[-1] - (self.ends[-2] if self.ends.size > 1 else 0))
+        return int(self.t0_ns[-1]) + round(n_last * self.h * 1e9)
+
+
 def runs(items, together):
     """``items`` cut into lists of consecutive ones: ``together(run, x)`` says whether ``x`` joins the run so
     far (a non-empty list)."""
@@ -167,21 +230,52 @@ def runs(items, together):
 
 def _continues(run, b) -> bool:
     a = run[-1]
-    return b.names == a.names and b.h == a.h and b.t0_ns == a.t0_ns + round(a.y.shape[0] * a.h * 1e9)
+    return b.names == a.names and b.h == a.h and int(b.t0_ns[0]) == a.last_ns()
 
 
-def knot_runs(blocks):
-    """RideBlocks joined where each continues the one before (its first knot one step after the other's
-    last, the same outputs): ``(t0_ns, knots, names)`` per run, for consumers of consecutive knots (the
-    sensor stream, one push per run)."""
-    for run in runs(blocks, _continues):
-        yield run[0].t0_ns, np.concatenate([r.y for r in run]) if len(run) > 1 else run[0].y, run[0].names
+def knot_runs(batches):
+    """:class:`RideBlocks` joined where each continues the one before (its first knot one step after the
+    other's last, the same outputs): ``(t0_ns, knots, names)`` per run, for consumers of consecutive knots
+    (the sensor stream, one push per run)."""
+    for run in runs(batches, _continues):
+        yield int(run[0].t0_ns[0]), np.concatenate([r.y for r in run]) if len(run) > 1 else run[0].y, run[0].names
 
 
-@dataclass
 class PushResult:
-    blocks: list
-    samples: list
+    """What a push completed: ``batches`` of ride blocks (:class:`RideBlocks`, in order) and the decimated
+    samples (``sample_ns`` their instants, ``sample_y`` a row of outputs each); :attr:`blocks` and
+    :attr:`samples` give the same one message at a time."""
+
+    def __init__(self, names: tuple = ()):
+        self.names = tuple(names)
+        self.batches = []
+        self._sample_ns, self._sample_y = [], []
+
+    def add_samples(self, t_ns: np.ndarray, y: np.ndarray) -> None:
+        if t_ns.size:
+            self._sample_ns.append(t_ns)
+            self._sample_y.append(y)
+
+    @property
+    def sample_ns(self) -> np.ndarray:
+        return np.concatenate(self._sample_ns) if self._sample_ns else np.empty(0, np.int64)
+
+    @property
+    def sample_y(self) -> np.ndarray:
+        return np.concatenate(self._sample_y) if self._sample_y else np.empty((0, len(self.names)))
+
+    @property
+    def blocks(self) -> list:
+        """The :class:`RideBlock` of each output period, in order."""
+        return [b for batch in self.batches for b in batch.blocks()]
+
+    @property
+    def samples(self) -> list:
+        """The decimated outputs as :class:`RideSample`, in order."""
+        if len(self._sample_ns) == 1 and self._sample_ns[0].size == 1:       # (the node's one a push)
+            return [RideSample(int(self._sample_ns[0][0]), self._sample_y[0][0], self.names)]
+        return [RideSample(t, y, self.names) for ts, Y in zip(self._sample_ns, self._sample_y)
+                for t, y in zip(ts.tolist(), Y)]
 
 
 def _hermite_basis(a: np.ndarray) -> np.ndarray:
@@ -287,9 +381,10 @@ class RideIntegrator:
 
     def reset(self) -> PushResult:
         """Forget the road and the state (the unfinished period is returned); the next sample starts a run."""
-        blocks = self._flush()
+        out = PushResult(self.names)
+        self._flush(out)
         self._prev, self._t0, self._z = None, None, None
-        return PushResult(blocks, [])
+        return out
 
     # ---- input
     def push_block(self, t0_ns: int, period: float, z, zd, speed: float,
@@ -302,7 +397,7 @@ class RideIntegrator:
         n = z.size
         if block_fault(period, n, zd.size) is not None:
             self.refuse_block(n, sequence)
-            return PushResult([], [])
+            return PushResult(self.names)
         prev = self._prev
         # the steady case (a regular stream continuing the run) goes straight to one fused product
         if (prev is not None and n and sequence is not None and sequence == self._seq_next
@@ -317,7 +412,7 @@ class RideIntegrator:
                 self._seq_next += n
                 self._period, self._period_from_spacing = float(period), False
                 self._road_speed = speed
-                out = PushResult([], [])
+                out = PushResult(self.names)
                 t_last = (int(t0_ns) + round((n - 1) * period * 1e9) - self._origin_ns) * 1e-9
                 self._integrate_uniform(t0, t_last, float(period), z, zd, out)
                 return out
@@ -353,10 +448,10 @@ class RideIntegrator:
                 c.lost += int(sequence - self._seq_next)
             self._seq_next = int(sequence) + n
         if n == 0:
-            return PushResult([], [])
+            return PushResult(self.names)
         if not (isinstance(speed, (int, float)) and math.isfinite(speed)):
             c.dropped_nonfinite += n
-            return PushResult([], [])
+            return PushResult(self.names)
         if period is not None and period > 0 and math.isfinite(period):
             self._period, self._period_from_spacing = float(period), False
         self._road_speed = float(speed)
@@ -367,7 +462,7 @@ class RideIntegrator:
         if not ok.all():
             c.dropped_nonfinite += int(n - ok.sum())
             t, z, zd = t[ok], z[ok], zd[ok]
-        out = PushResult([], [])
+        out = PushResult(self.names)
         start = 0
         m = t.size
         while start < m:
@@ -392,7 +487,7 @@ class RideIntegrator:
                 start += 1
                 continue
             c.resets += 1              # a long hole, or a jump back (bag loop): new run there
-            out.blocks += self._flush()
+            self._flush(out)
             self._restart(t[start], z[start], zd[start], out)
             c.samples += 1
             start += 1
@@ -536,9 +631,9 @@ class RideIntegrator:
     def _append(self, y, u, bridged, out: PushResult):
         """Knots up to the current one (``y`` the newest rows): complete blocks and decimated samples."""
         idx, vals = self.decimator.push(y)
-        for k, v in zip(idx.tolist(), vals):
-            out.samples.append(RideSample(self._ns(self._t0 + k * self.h), v, self.names))
-        self.counters.outputs += int(idx.size)
+        if idx.size:
+            out.add_samples(self._stamps_ns(idx), vals)
+            self.counters.outputs += int(idx.size)
         self._pend_y.append(y)
         self._pend_u.append(u)
         self._pend_b.append(bridged)
@@ -551,30 +646,34 @@ class RideIntegrator:
         Y = np.concatenate(self._pend_y)
         U = np.concatenate(self._pend_u)
         B = np.concatenate(self._pend_b)
-        start = 0
-        bridged = B.any()
-        for end_k in range(first_out, k_last + 1, R):
-            stop = end_k - k_first + 1
-            out.blocks.append(self._block(k_first + start, Y[start:stop], U[start:stop],
-                                          int(B[start:stop].sum()) if bridged else 0))
-            start = stop
-        self._pend_y, self._pend_u, self._pend_b = [Y[start:]], [U[start:]], [B[start:]]
-        self._pend_k = k_first + start
+        ends = np.arange(first_out - k_first + 1, k_last - k_first + 2, R)      # the complete periods
+        stop = int(ends[-1])
+        self._emit(Y[:stop], U[:stop], B[:stop], ends, out)
+        self._pend_y, self._pend_u, self._pend_b = [Y[stop:]], [U[stop:]], [B[stop:]]
+        self._pend_k = k_first + stop
 
-    def _block(self, k0: int, y, u, n_bridged: int) -> RideBlock:
-        blk = RideBlock(self._ns(self._t0 + k0 * self.h), self.h, y, u, self.names, self.model_speed,
-                        self.model.params.omega_bar, self._road_speed, n_bridged, self._sent)
-        self._sent += y.shape[0]
-        self.counters.blocks += 1
-        return blk
+    def _stamps_ns(self, k: np.ndarray) -> np.ndarray:
+        """Stamps (ns) of the knots ``k`` of the run (:meth:`_ns` of each)."""
+        if k.size == 1:                    # (the node's one block or sample a push)
+            return np.array([self._ns(self._t0 + int(k[0]) * self.h)], np.int64)
+        return self._origin_ns + np.rint((self._t0 + k * self.h) * 1e9).astype(np.int64)     # (round's ties)
 
-    def _flush(self) -> list:
+    def _emit(self, Y, U, B, ends, out: PushResult) -> None:
+        """The pending knots ``Y`` (from knot ``_pend_k`` on) as the blocks ending at rows ``ends``."""
+        starts = np.concatenate(([0], ends[:-1])) if ends.size > 1 else _FIRST
+        bridged = np.add.reduceat(B, starts).astype(np.int64) if B.any() else np.zeros(ends.size, np.int64)
+        out.batches.append(RideBlocks(self._stamps_ns(self._pend_k + starts), ends, bridged, self.h, Y, U,
+                                      self.names, self.model_speed, self.model.params.omega_bar, self._road_speed,
+                                      self._sent))
+        self._sent += int(ends[-1])
+        self.counters.blocks += int(ends.size)
+
+    def _flush(self, out: PushResult) -> None:
         """The unfinished period as a (short) block, before a restart."""
         if self._t0 is None or not self._pend_y:
-            return []
+            return
         Y = np.concatenate(self._pend_y)
         if not Y.shape[0]:
-            return []
-        blk = self._block(self._pend_k, Y, np.concatenate(self._pend_u), int(np.concatenate(self._pend_b).sum()))
+            return
+        self._emit(Y, np.concatenate(self._pend_u), np.concatenate(self._pend_b), np.array([Y.shape[0]]), out)
         self._pend_y, self._pend_u, self._pend_b = [], [], []
-        return [blk]

@@ -480,9 +480,9 @@ def simulate_ride(values: Mapping, speed: float | None = None, duration: float =
     chunk = 4096
     for i in range(0, n, chunk):
         res = integ.push(t_ns[i:i + chunk], z[i:i + chunk], zd[i:i + chunk], speed, period=1.0 / sr)
-        for blk in res.blocks:
-            ys.append(blk.y)
-            us.append(blk.u)
+        for batch in res.batches:
+            ys.append(batch.y)
+            us.append(batch.u)
     y = np.concatenate(ys)
     u = np.concatenate(us)
     keep = int(round(duration * fs)) + 1

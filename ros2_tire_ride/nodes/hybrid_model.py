@@ -317,7 +317,7 @@ class HybridModelNode(Node):
         for block in res.blocks:
             self._publish_block(block)
         if self.sensors is not None:                # (one push per run of blocks: its readings at once)
-            for t0_ns, y, names in knot_runs(res.blocks):
+            for t0_ns, y, names in knot_runs(res.batches):
                 stamps, values = self.sensors.push_arrays(t0_ns, y, names)
                 for t_ns, v in zip(stamps.tolist(), values):
                     self._publish_reading(t_ns, v)

@@ -206,16 +206,23 @@ def test_long_holes_and_jumps_back_restart_and_flush_the_unfinished_block(model,
 
 
 def test_knot_runs_join_the_blocks_that_continue_each_other(model, values, road):
-    """knot_runs (the sensor stream's input, one push per run): the blocks' knots in order, cut where a
-    restart leaves a hole; within a run every knot one integration step after the one before."""
+    """knot_runs (the sensor stream's input, one push per run): the knots of the pushes' RideBlocks in
+    order, joined across pushes, cut where a restart leaves a hole; within a run every knot one integration
+    step after the one before; RideBlocks.blocks() are the same knots."""
     from ros2_tire_ride.model.integrator import knot_runs
     z, zd = road
     integ = integrator(model, values)
-    blocks = integ.push_block(WALL_NS, 1e-3, z[:60], zd[:60], SPEED, 0).blocks
+    results = [integ.push_block(WALL_NS, 1e-3, z[:30], zd[:30], SPEED, 0),
+               integ.push_block(WALL_NS + 30 * MS, 1e-3, z[30:60], zd[30:60], SPEED, 30)]
     t_far = WALL_NS + 2 * int(values['model.max_gap'] * 1e9)
-    blocks += integ.push(t_far + np.arange(40) * MS, z[60:100], zd[60:100], SPEED, period=1e-3, sequence=60).blocks
+    results.append(integ.push(t_far + np.arange(40) * MS, z[60:100], zd[60:100], SPEED, period=1e-3,
+                              sequence=60))
+    blocks = [b for r in results for b in r.blocks]
+    batches = [b for r in results for b in r.batches]
     assert integ.counters.resets == 1 and len(blocks) > 15
-    runs = list(knot_runs(blocks))
+    assert integ.counters.blocks == len(blocks) == sum(len(b) for b in batches)
+    assert [b.sequence for b in blocks] == np.cumsum([0] + [b.n for b in blocks[:-1]]).tolist()
+    runs = list(knot_runs(batches))
     assert len(runs) == 2 and runs[1][0] == t_far
     stamps, y = knots(blocks)
     assert np.array_equal(np.concatenate([r[1] for r in runs]), y)
