@@ -45,6 +45,7 @@ RIPPLE_DB, REJECTION_DB = 0.1, 40.0
 _MARGIN_DB = 0.5          # rejection margin of the design over REJECTION_DB (grid-safe)
 _RIPPLE_MARGIN_DB = 0.005  # and of its flatness under RIPPLE_DB
 _GRID = 16384             # frequency points of the design check
+_WINDOWS = 64             # output windows gathered at once by StreamingDecimator.push (~0.6 MB at 11 outputs)
 
 
 @dataclass(frozen=True)
@@ -81,8 +82,10 @@ class FirDesign:
 
 
 def _measure(taps: np.ndarray, fs: float, fp: float):
-    f = np.linspace(0.0, fs / 2, _GRID + 1)
-    a = np.abs(scipy.signal.freqz(taps, worN=f, fs=fs)[1])
+    """(ripple dB, rejection dB) of ``taps`` on the grid k fs / (2 _GRID), k = 0 .. _GRID: the bins of one
+    zero-padded real FFT (the same values as ``freqz`` on that grid, in a twelfth of its time)."""
+    f = np.arange(_GRID + 1) * (fs / (2 * _GRID))
+    a = np.abs(np.fft.rfft(taps, 2 * _GRID))
     ripple = float(np.max(np.abs(20 * np.log10(a[f <= PASSBAND * fp]))))
     stop = a[f >= STOPBAND * fp]
     rejection = float(-20 * np.log10(max(stop.max(), 1e-300))) if stop.size else math.inf
@@ -104,12 +107,9 @@ def design(sample_rate: float, ratio: int) -> FirDesign:
     fp = fs / ratio
     delta_p = 10 ** (RIPPLE_DB / 20) - 1
     delta_s = 10 ** (-(REJECTION_DB + _MARGIN_DB) / 20)
-    # Kaiser's estimate of the equiripple length, then upwards until the check passes
-    df = (STOPBAND - PASSBAND) * fp / fs
-    n = int((-20 * math.log10(math.sqrt(delta_p * delta_s)) - 13) / (14.6 * df)) | 1
-    n_start = max(n - 20, 3) | 1
     bands = [0.0, PASSBAND * fp, STOPBAND * fp, fs / 2]
-    for n in range(n_start, 40 * ratio + 3, 2):
+
+    def meeting(n: int) -> FirDesign | None:
         for weight in (delta_p / delta_s, 0.75 * delta_p / delta_s, 1.5 * delta_p / delta_s):
             try:
                 taps = scipy.signal.remez(n, bands, [1.0, 0.0], weight=[1.0, weight], fs=fs, maxiter=100)
@@ -118,6 +118,20 @@ def design(sample_rate: float, ratio: int) -> FirDesign:
             ripple, rejection = _measure(taps, fs, fp)
             if ripple <= RIPPLE_DB - _RIPPLE_MARGIN_DB and rejection >= REJECTION_DB + _MARGIN_DB:
                 return FirDesign(taps, ratio, fs, ripple, rejection)
+        return None
+
+    # from Kaiser's estimate of the equiripple length (which the checked margins put 10-20 % short): upwards
+    # to the first length that meets the spec, or, if the estimate does, downwards while a shorter one does
+    df = (STOPBAND - PASSBAND) * fp / fs
+    n0 = max(int((-20 * math.log10(math.sqrt(delta_p * delta_s)) - 13) / (14.6 * df)) | 1, 3)
+    best = meeting(n0)
+    if best is not None:
+        while best.taps.size > 3 and (shorter := meeting(best.taps.size - 2)) is not None:
+            best = shorter
+        return best
+    for n in range(n0 + 2, 40 * ratio + 3, 2):
+        if (best := meeting(n)) is not None:
+            return best
     raise ValueError(f'no decimation filter for {fs:g} Hz / {ratio} within {40 * ratio + 1} taps')
 
 
@@ -136,6 +150,7 @@ class StreamingDecimator:
         self.fir = fir
         self.n_outputs = int(n_outputs)
         self._taps = fir.taps[::-1].copy()       # correlation form: y_k = taps_rev . x[k-D .. k+D]
+        self._span = np.arange(fir.taps.size)
         self.reset(0)
 
     def reset(self, phase: int) -> None:
@@ -170,8 +185,15 @@ class StreamingDecimator:
             return idx, np.empty((0, self.n_outputs))
         if D == 0:
             return idx, buf[idx - base].copy()
-        # window of output knot j: knots j - D .. j + D = buf[j - D - base ...]
+        # window of output knot j: knots j - D .. j + D = buf[j - D - base ...], one sum of products per
+        # output and knot (einsum's on windows of one layout, whatever their number: the stream does not
+        # depend on how it is cut into blocks)
+        if idx.size == 1:                       # (the node's block: the window as a view, the same sums)
+            j = int(idx[0]) - D - base
+            return idx, np.einsum('on,n->o', buf[j:j + 2 * D + 1].T, self._taps)[None, :]
         vals = np.empty((idx.size, self.n_outputs))
-        for r, j in enumerate((idx - D - base).tolist()):
-            vals[r] = self._taps @ buf[j:j + 2 * D + 1]
+        first = idx - D - base
+        for a in range(0, idx.size, _WINDOWS):  # (windows gathered a cache's worth at a time)
+            win = buf[first[a:a + _WINDOWS, None] + self._span].transpose(0, 2, 1)      # knots x outputs x taps
+            vals[a:a + _WINDOWS] = np.einsum('kon,n->ko', win, self._taps)
         return idx, vals

@@ -72,6 +72,11 @@ def test_streaming_equals_one_convolution_whatever_the_blocks(phase):
     idx = np.array(idx)
     assert np.all((idx + phase) % 10 == 0) and idx[-1] + D <= x.shape[0] - 1 < idx[-1] + D + 10
     np.testing.assert_allclose(np.array(val), ref[idx], rtol=0, atol=1e-14)
+    whole = StreamingDecimator(fir, 3)           # bit for bit what one push of the stream gives (the node's
+    whole.reset(phase)                           # blocks of 10 knots against bag simulate's batches)
+    i1, v1 = whole.push(x)
+    np.testing.assert_array_equal(i1, idx)
+    np.testing.assert_array_equal(v1, np.array(val))
 
 
 BANDS = [(0.2, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, 18.0), (18.0, 30.0), (30.0, 40.0), (40.0, 60.0), (60.0, 80.0)]
