@@ -292,10 +292,9 @@ class DiscreteModalModel:
         K0 = np.real(np.einsum('pm,nm,mk->npk', self.Cw, pw[:L], self.G0))   # n x p x 2
         K1 = np.real(np.einsum('pm,nm,mk->npk', self.Cw, pw[:L], self.G1))
         F = np.zeros((L, 2, L, p))                                  # input (i, k) -> output (jj, p)
-        for jj in range(1, L):
-            for i in range(jj):
-                F[i, :, jj, :] += K0[jj - 1 - i].T
-                F[i + 1, :, jj, :] += K1[jj - 1 - i].T
+        i, jj = np.triu_indices(L, 1)                               # every i < jj, lag jj - 1 - i
+        F[i, :, jj, :] = K0.transpose(0, 2, 1)[jj - 1 - i]
+        F[i + 1, :, jj, :] += K1.transpose(0, 2, 1)[jj - 1 - i]     # (each (i + 1, jj) once)
         # state after the block: phi^L z_s + sum_i phi^{L-1-i} (G0 x_{s+i} + G1 x_{s+i+1})
         R = np.zeros((L, 2, r), complex)
         for i in range(L):
