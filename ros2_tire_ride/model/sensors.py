@@ -682,27 +682,44 @@ class SensorStream:
                     sig = sig + draws[:, d] * white
                     d += 1
             else:
-                win = np.lib.stride_tricks.sliding_window_view(self._buf[j, :self._len], taps.size)
-                sig = (win[i + self.delay + 1 - taps.size] * taps).sum(axis=1)
+                first = i + self.delay + 1 - taps.size            # the windows' first knots
+                if k == 1:                  # (the node's reading a block: the window as a view, the same sums)
+                    sig = np.einsum('j,j->', self._buf[j, first[0]:first[0] + taps.size], taps)[None]
+                else:
+                    win = np.lib.stride_tricks.sliding_window_view(self._buf[j, :self._len], taps.size)
+                    sig = np.empty(k)
+                    for a in range(0, k, 256):      # (windows gathered a cache's worth at a time)
+                        sig[a:a + 256] = np.einsum('ij,j->i', win[first[a:a + 256]], taps)
                 if noise is not None:
                     p00, p01, p10, p11, l00, l01, l10, l11, c0, c1, *_ = noise
+                    # the state's recurrence one reading at a time, its input and output as arrays (the same
+                    # operations on the same operands, so the same bits as _read)
+                    u0 = (l00 * draws[:, d] + l01 * draws[:, d + 1]).tolist()
+                    u1 = (l10 * draws[:, d] + l11 * draws[:, d + 1]).tolist()
                     x0, x1 = self._xn[j]
-                    filtered = []
-                    for e0, e1 in draws[:, d:d + 2].tolist():
-                        x0, x1 = (p00 * x0 + p01 * x1 + (l00 * e0 + l01 * e1),
-                                  p10 * x0 + p11 * x1 + (l10 * e0 + l11 * e1))
-                        filtered.append(c0 * x0 + c1 * x1)
+                    xs = np.empty((2, k))
+                    s0, s1 = [], []
+                    for a, b in zip(u0, u1):
+                        x0, x1 = p00 * x0 + p01 * x1 + a, p10 * x0 + p11 * x1 + b
+                        s0.append(x0)
+                        s1.append(x1)
+                    xs[0], xs[1] = s0, s1
                     self._xn[j] = (x0, x1)
                     d += 2
-                    sig = sig + np.array(filtered)
+                    sig = sig + (c0 * xs[0] + c1 * xs[1])
             if bias is not None:
-                b, walk = float(self._bias[j]), []
-                for e in draws[:, d].tolist():
-                    b = bias[0] * b + bias[1] * e
-                    walk.append(b)
-                self._bias[j] = b
+                # b_n = rho b_(n-1) + sigma e_n: lfilter's first-order recurrence is these two products and
+                # their sum, as _read computes it (a few readings: the same in Python, without lfilter's cost)
+                if k <= 8:
+                    b, walk = float(self._bias[j]), np.empty(k)
+                    for r, e in enumerate(draws[:, d].tolist()):
+                        walk[r] = b = bias[0] * b + bias[1] * e
+                else:
+                    walk = scipy.signal.lfilter([bias[1]], [1.0, -bias[0]], draws[:, d],
+                                                zi=[bias[0] * float(self._bias[j])])[0]
+                self._bias[j] = walk[-1]
                 d += 1
-                m = sig + offset + np.array(walk)
+                m = sig + offset + walk
             else:
                 m = sig + offset + self._bias[j]
             if sample_sigma > 0:
@@ -730,7 +747,7 @@ class SensorStream:
                     sig += draws[d] * white
                     d += 1
             else:
-                sig = float((self._buf[j, i + self.delay + 1 - taps.size:i + self.delay + 1] * taps).sum())
+                sig = float(np.einsum('j,j->', self._buf[j, i + self.delay + 1 - taps.size:i + self.delay + 1], taps))
                 if noise is not None:
                     p00, p01, p10, p11, l00, l01, l10, l11, c0, c1, i00, i01, i10, i11 = noise
                     e0, e1 = draws[d], draws[d + 1]
