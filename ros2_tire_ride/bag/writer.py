@@ -328,6 +328,7 @@ class BagWriter:
         self._last_flush = time.monotonic()
         self.bytes_written = 0
         self.closed = False
+        self._qos_yaml: dict[str, str] = {}
 
     # ---- lifecycle
     def __enter__(self):
@@ -375,9 +376,12 @@ class BagWriter:
 
     def _storage_qos(self, c: Connection) -> str:
         dumped = self._dump_qos(list(c.ext.offered_qos_profiles))
-        if not isinstance(dumped, str):
-            dumped = yaml_text(dumped).strip() if dumped else '[]'
-        return dumped
+        if isinstance(dumped, str):
+            return dumped
+        key = repr(dumped)                 # (a bag's topics mostly share one QoS: one YAML dump of each)
+        if key not in self._qos_yaml:
+            self._qos_yaml[key] = yaml_text(dumped).strip() if dumped else '[]'
+        return self._qos_yaml[key]
 
     # ---- connections and messages
     def add_connection(self, topic: str, msgtype: str, qos=(), msgdef: str | None = None,
