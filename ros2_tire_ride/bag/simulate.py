@@ -5,11 +5,14 @@ Same road, other suspension: the RoadProfile blocks of a bag go into a
 (stamps in integer ns, elevation, rate, speed, sequence), with a
 :class:`~ros2_tire_ride.model.hybrid.HybridModel` of the parameter file.
 Consecutive blocks that continue each other (next stamp and sequence, same
-speed, finite samples) are integrated together, up to a second at a time:
-the same recurrence as block by block, to rounding, and several times
-faster.  The first model is built at the first block's speed; a block whose
-speed moves by more than ``model.speed_tolerance`` gets its model before it
-is integrated (the node does the same under simulated time).  A speed the
+speed, finite samples) are integrated together, up to :data:`BATCH_SAMPLES`
+at a time: the same recurrence as block by block, to rounding, and several
+times faster; the node's outputs of a batch come back as arrays
+(:class:`~ros2_tire_ride.model.integrator.RideBlocks`) and are encoded and
+written a run at a time.  The first model is built at the first block's
+speed; a block whose speed moves by more than ``model.speed_tolerance`` gets
+its model before it is integrated (the node does the same under simulated
+time).  A speed the
 parameters refuse (above the ring's critical speed, eq. 2.2) keeps the
 running model, as in the node.
 
@@ -63,7 +66,7 @@ from .writer import BagWriter, default_qos
 
 __all__ = ['simulate_bag', 'SimulationSummary', 'node_parameter', 'OutputWriter']
 
-BATCH_SAMPLES = 2000       # road samples integrated in one call at most
+BATCH_SAMPLES = 7680       # road samples integrated in one call at most (7.68 s at 1 kHz: 1.3x faster than 2000)
 
 
 def node_parameter(params_file, node: str, name: str, default):
