@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
 import signal
@@ -193,7 +194,40 @@ def bench_record(seconds: float, rate: float, storage: str, spectrum: bool, work
             'recorder_peak_rss_mb': rss}
 
 
-def bench_simulate(sim_seconds: float, workdir: Path) -> dict:
+def _integrate_only(road_bag, values) -> float:
+    """Wall s of the baseline: the same road's samples through a RideIntegrator alone, in bag simulate's
+    batches (model built, bag read and no output written outside the timing)."""
+    import numpy as np
+
+    from ros2_tire_ride.bag.reader import BagReader
+    from ros2_tire_ride.bag.simulate import BATCH_SAMPLES
+    from ros2_tire_ride.model.hybrid import HybridModel
+    from ros2_tire_ride.model.integrator import RideIntegrator
+    with BagReader(road_bag) as bag:
+        msgs = [m for _, m in bag.read('/road/profile')]
+    z = np.concatenate([m.elevation for m in msgs])
+    zd = np.concatenate([m.elevation_rate for m in msgs])
+    t_ns = np.concatenate([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                           + np.round(np.arange(len(m.elevation)) * m.sample_period * 1e9).astype(np.int64)
+                           for m in msgs])
+    speed, period = float(msgs[0].speed), float(msgs[0].sample_period)
+    integ = RideIntegrator(HybridModel.from_values(values, speed), values['model.integration_rate'],
+                           values['model.publish_rate'], values['model.max_gap'])
+    t0 = time.perf_counter()
+    for i in range(0, z.size, BATCH_SAMPLES):
+        integ.push(t_ns[i:i + BATCH_SAMPLES], z[i:i + BATCH_SAMPLES], zd[i:i + BATCH_SAMPLES], speed,
+                   period=period, sequence=i)
+    return time.perf_counter() - t0
+
+
+def bench_simulate(sim_seconds: float, workdir: Path, long_factor: int = 4, repeat: int = 3) -> dict:
+    """``bag simulate`` over a road of ``sim_seconds`` and one ``long_factor`` times longer, in this process.
+
+    The first call is what the command does after its imports (the model's build, the decimation filter's
+    design and the bags' set-up included); the others, best of ``repeat``, are the same calls once this
+    process has run one.  The two lengths separate the cost per simulated second (the throughput on a long
+    road, the goal's measure) from the cost per run; the whole command adds Python's start-up and imports.
+    """
     sys.path.insert(0, str(ROOT / 'test'))
     from ros2_tire_ride.bag.simulate import simulate_bag
     from ros2_tire_ride.model.parameters import load_parameter_file
@@ -202,7 +236,14 @@ def bench_simulate(sim_seconds: float, workdir: Path) -> dict:
 
     values = load_parameter_file(ROOT / 'config' / 'ride.yaml')
     road_bag = write_road_bag(workdir / 'road', seconds=sim_seconds, values=values)
-    res = simulate_bag(road_bag, values, workdir / 'sim_out')
+    first = simulate_bag(road_bag, values, workdir / 'sim_first')
+    short = min((simulate_bag(road_bag, values, workdir / f'sim_short_{i}') for i in range(repeat)),
+                key=lambda r: r.wall_s)
+    long_bag = write_road_bag(workdir / 'road_long', seconds=long_factor * sim_seconds, values=values)
+    long = min((simulate_bag(long_bag, values, workdir / f'sim_long_{i}') for i in range(repeat)),
+               key=lambda r: r.wall_s)
+    per_s = (long.wall_s - short.wall_s) / (long.simulated_s - short.simulated_s)      # wall s per simulated s
+    floor = min(_integrate_only(long_bag, values) for _ in range(repeat))
     t0 = time.perf_counter()
     cmd = subprocess.run([str(Path(PY).parent / 'tire-ride'), 'bag', 'simulate', str(road_bag), '--params',
                           str(ROOT / 'config' / 'ride.yaml'), '--out', str(workdir / 'sim_out_cli')],
@@ -210,9 +251,15 @@ def bench_simulate(sim_seconds: float, workdir: Path) -> dict:
     t_cmd = time.perf_counter() - t0
     if cmd.returncode:
         raise RuntimeError(cmd.stderr)
-    return {'simulated_s': res.simulated_s, 'road_samples': res.samples, 'blocks': res.blocks,
-            'outputs': res.outputs, 'loop_wall_s': res.wall_s, 'real_time_factor_loop': res.real_time_factor,
-            'command_wall_s': t_cmd, 'real_time_factor_command': res.simulated_s / t_cmd}
+    return {'simulated_s': first.simulated_s, 'road_samples': first.samples, 'blocks': first.blocks,
+            'outputs': first.outputs, 'loop_wall_s': first.wall_s, 'real_time_factor_loop': first.real_time_factor,
+            'again_wall_s': short.wall_s, 'real_time_factor_again': short.real_time_factor,
+            'long_simulated_s': long.simulated_s, 'long_wall_s': long.wall_s,
+            'real_time_factor_long': long.real_time_factor, 'wall_s_per_simulated_s': per_s,
+            'real_time_factor_throughput': 1.0 / per_s if per_s > 0 else math.inf,
+            'per_run_s': short.wall_s - per_s * short.simulated_s, 'integrator_only_wall_s': floor,
+            'long_over_integrator_only': long.wall_s / floor,
+            'command_wall_s': t_cmd, 'real_time_factor_command': first.simulated_s / t_cmd}
 
 
 def main(argv=None):
@@ -243,11 +290,22 @@ def main(argv=None):
             s = out['simulate'] = bench_simulate(args.sim_seconds, tmp)
             if not args.json:
                 print(f"simulate: {s['simulated_s']:.1f} s simulated ({s['road_samples']} road samples, "
-                      f"{s['blocks']} ride/state blocks, {s['outputs']} force and acceleration samples): loop "
-                      f"{s['loop_wall_s']:.2f} s = {s['real_time_factor_loop']:.1f}x real time; whole command "
-                      f"{s['command_wall_s']:.2f} s = {s['real_time_factor_command']:.1f}x")
-                print(f"  goal (issue 10) >= 200x real time: {s['real_time_factor_loop']:.1f}x -> "
-                      f"{'met' if s['real_time_factor_loop'] >= 200 else 'MISSED'}")
+                      f"{s['blocks']} ride/state blocks, {s['outputs']} force and acceleration samples)")
+                print(f"  first call in the process {s['loop_wall_s']:.3f} s = {s['real_time_factor_loop']:.1f}x "
+                      f"real time; again (best of 3) {s['again_wall_s']:.3f} s = {s['real_time_factor_again']:.1f}x; "
+                      f"{s['long_simulated_s']:.0f}-s road (best of 3) {s['long_wall_s']:.3f} s = "
+                      f"{s['real_time_factor_long']:.1f}x")
+                print(f"  throughput {s['wall_s_per_simulated_s'] * 1e3:.2f} ms per simulated s = "
+                      f"{s['real_time_factor_throughput']:.0f}x real time, plus {s['per_run_s']:.3f} s per run; "
+                      f"whole command {s['command_wall_s']:.2f} s = {s['real_time_factor_command']:.1f}x "
+                      f"(Python's start-up and imports included)")
+                print(f"  baseline of this run: the integrator alone over the {s['long_simulated_s']:.0f}-s road "
+                      f"{s['integrator_only_wall_s']:.3f} s; bag simulate takes {s['long_over_integrator_only']:.2f}x "
+                      f"that (reading, the outputs' encoding and writing, the sensors)")
+                for what, key in (('throughput (long roads)', 'real_time_factor_throughput'),
+                                  (f"first call, {s['simulated_s']:.0f}-s road", 'real_time_factor_loop')):
+                    print(f"  goal (issue 10) >= 200x real time, {what}: {s[key]:.1f}x -> "
+                          f"{'met' if s[key] >= 200 else 'MISSED'}")
     if args.json:
         print(json.dumps(out))
     lost = out.get('record', {}).get('lost_total', 0)
