@@ -44,6 +44,8 @@ OBSERVER = 'ride_observer_node'
 RECORDER = 'ride_bag'
 #: wall seconds the recorder gets to drain and close its bag after SIGINT (its drain is at most 3 s)
 RECORDER_STOP_S = 30.0
+#: s between the SIGUSR1 that asks a child for its stacks and the SIGKILL
+STACKS_S = 1.0
 CLOCK_START_S = 1.0
 #: road block length under the simulated clock: the simulation step.  Nothing waits for a block in
 #: simulated time, and each message costs the nodes DDS and rclpy work (a reliable publish to another
@@ -210,6 +212,8 @@ class Suite:
 
     @staticmethod
     def _stop(procs, timeout):
+        """SIGINT to ``procs``; one still running ``timeout`` s later gets SIGUSR1 (the nodes and ``ride_bag``
+        then write every thread's stack to their log: where it hung), and SIGKILL STACKS_S s after it."""
         for p in procs:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGINT)
@@ -218,7 +222,13 @@ class Suite:
             try:
                 p.wait(max(deadline - time.monotonic(), 0.1))
             except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+                try:
+                    os.kill(p.pid, signal.SIGUSR1)
+                    p.wait(STACKS_S)
+                except (ProcessLookupError, subprocess.TimeoutExpired):
+                    pass
+                if p.poll() is None:
+                    os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
 
 
@@ -363,6 +373,10 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
         lossy += [f'{who} {k} {kv}' for k, kv in keys.items() if k in loss_keys() and kv != '0']
     if stats.samples_lost or stats.samples_bridged:
         lossy.append(f'window: {stats.samples_lost} samples lost, {stats.samples_bridged} bridged')
+    for name, proc in suite.procs.items():          # (the numbers stand; a node that does not stop is a bug)
+        if name != RECORDER and proc.returncode != 0:
+            log(f'warning: {name} did not stop cleanly on SIGINT (exit status {proc.returncode}; a hung one '
+                f'was asked for its stacks, then killed): see {suite.log_path(name)}', file=sys.stderr)
     if record is not None:
         lossy += _check_recording(record, suite, got, end_ns, _estimate_cutoff(end_ns, lag_ns) if observe else None,
                                   log)
