@@ -92,10 +92,11 @@ def ride_state_rows(batch, i: int, j: int) -> tuple:
     k = j - i
     a, b = (int(batch.ends[i - 1]) if i else 0), int(batch.ends[j - 1])
     Y = batch.y[a:b].reshape(k, (b - a) // k, -1)                        # K x knots x outputs
-    out = {'sample_period': np.full(k, float(batch.h)), 'sequence': batch.sequences[i:j].astype(np.uint64),
-           'speed': np.full(k, float(batch.speed)), 'omega_bar': np.full(k, float(batch.omega_bar)),
-           'road_speed': np.full(k, float(batch.road_speed)), 'bridged': batch.bridged[i:j].astype(np.uint32),
-           STATE_SEQUENCES[0]: batch.u[a:b].reshape(k, -1).astype(float)}
+    per_block = {'sequence': batch.sequences[i:j], 'bridged': batch.bridged[i:j]}    # the others: the batch's
+    dtypes = {'sequence': np.uint64, 'bridged': np.uint32}
+    out = {f: (per_block[attr] if attr in per_block else np.full(k, getattr(batch, attr))).astype(dtypes.get(f, float))
+           for f, (attr, _kind) in _STATE_SCALARS.items()}
+    out[STATE_SEQUENCES[0]] = batch.u[a:b].reshape(k, -1).astype(float)
     for field, c in zip(STATE_SEQUENCES[1:], _columns(tuple(batch.names))):
         out[field] = np.ascontiguousarray(Y[:, :, c])
     return np.asarray(batch.t0_ns[i:j], np.int64), out

@@ -12,9 +12,8 @@ times faster; the node's outputs of a batch come back as arrays
 written a run at a time.  The first model is built at the first block's
 speed; a block whose speed moves by more than ``model.speed_tolerance`` gets
 its model before it is integrated (the node does the same under simulated
-time).  A speed the
-parameters refuse (above the ring's critical speed, eq. 2.2) keeps the
-running model, as in the node.
+time).  A speed the parameters refuse (above the ring's critical speed, eq.
+2.2) keeps the running model, as in the node.
 
 The output bag holds what the node publishes, with the same fields, frame
 ids and stamps: ``ride/state`` (RideState blocks of the integration-rate

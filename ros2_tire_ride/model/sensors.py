@@ -699,8 +699,8 @@ class SensorStream:
                     x0, x1 = self._xn[j]
                     xs = np.empty((2, k))
                     s0, s1 = [], []
-                    for a, b in zip(u0, u1):
-                        x0, x1 = p00 * x0 + p01 * x1 + a, p10 * x0 + p11 * x1 + b
+                    for w0, w1 in zip(u0, u1):
+                        x0, x1 = p00 * x0 + p01 * x1 + w0, p10 * x0 + p11 * x1 + w1
                         s0.append(x0)
                         s1.append(x1)
                     xs[0], xs[1] = s0, s1
