@@ -45,7 +45,6 @@ RIPPLE_DB, REJECTION_DB = 0.1, 40.0
 _MARGIN_DB = 0.5          # rejection margin of the design over REJECTION_DB (grid-safe)
 _RIPPLE_MARGIN_DB = 0.005  # and of its flatness under RIPPLE_DB
 _GRID = 16384             # frequency points of the design check
-_WINDOWS = 64             # output windows gathered at once by StreamingDecimator.push (~0.6 MB at 11 outputs)
 
 
 @dataclass(frozen=True)
@@ -150,7 +149,6 @@ class StreamingDecimator:
         self.fir = fir
         self.n_outputs = int(n_outputs)
         self._taps = fir.taps[::-1].copy()       # correlation form: y_k = taps_rev . x[k-D .. k+D]
-        self._span = np.arange(fir.taps.size)
         self.reset(0)
 
     def reset(self, phase: int) -> None:
@@ -191,9 +189,7 @@ class StreamingDecimator:
         if idx.size == 1:                       # (the node's block: the window as a view, the same sums)
             j = int(idx[0]) - D - base
             return idx, np.einsum('on,n->o', buf[j:j + 2 * D + 1].T, self._taps)[None, :]
-        vals = np.empty((idx.size, self.n_outputs))
-        first = idx - D - base
-        for a in range(0, idx.size, _WINDOWS):  # (windows gathered a cache's worth at a time)
-            win = buf[first[a:a + _WINDOWS, None] + self._span].transpose(0, 2, 1)      # knots x outputs x taps
-            vals[a:a + _WINDOWS] = np.einsum('kon,n->ko', win, self._taps)
-        return idx, vals
+        # the output knots are R apart: their windows are every R-th of the sliding ones (a view, no copy)
+        j0 = int(idx[0]) - D - base
+        win = np.lib.stride_tricks.sliding_window_view(buf, 2 * D + 1, axis=0)[j0:j0 + R * idx.size:R]
+        return idx, np.einsum('kon,n->ko', win, self._taps)           # knots x outputs x taps -> knots x outputs

@@ -685,11 +685,10 @@ class SensorStream:
                 first = i + self.delay + 1 - taps.size            # the windows' first knots
                 if k == 1:                  # (the node's reading a block: the window as a view, the same sums)
                     sig = np.einsum('j,j->', self._buf[j, first[0]:first[0] + taps.size], taps)[None]
-                else:
+                else:                       # (the readings are a period apart: every step-th window, a view)
+                    step = int(first[1] - first[0])
                     win = np.lib.stride_tricks.sliding_window_view(self._buf[j, :self._len], taps.size)
-                    sig = np.empty(k)
-                    for a in range(0, k, 256):      # (windows gathered a cache's worth at a time)
-                        sig[a:a + 256] = np.einsum('ij,j->i', win[first[a:a + 256]], taps)
+                    sig = np.einsum('ij,j->i', win[first[0]:first[0] + step * k:step], taps)
                 if noise is not None:
                     p00, p01, p10, p11, l00, l01, l10, l11, c0, c1, *_ = noise
                     # the state's recurrence one reading at a time, its input and output as arrays (the same
