@@ -278,7 +278,7 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
     from ros2_tire_ride_msgs.msg import RideEstimate, RideState, RideStatistics
 
     from .nodes.common import ESTIMATE_TOPIC, REPORT_QOS, STATE_TOPIC, STATS_TOPIC, STREAM_QOS, make_executor
-    from .nodes.lockstep import LockstepReporter, unmatched
+    from .nodes.lockstep import LockstepReporter
     from .topics import SENSOR_LATENCY_NS
     end_s = CLOCK_START_S + float(duration)
     end_ns = int(round(end_s * 1e9))
@@ -305,7 +305,7 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
         # the demo takes the estimates and the truth (ride/state): a lockstep consumer too, so it loses nothing
         subs = [node.create_subscription(RideEstimate, ESTIMATE_TOPIC, got['est'].append, STREAM_QOS),
                 node.create_subscription(RideState, STATE_TOPIC, got['states'].append, STREAM_QOS)]
-        reporter = LockstepReporter(node, lambda: unmatched(node, subs))
+        reporter = LockstepReporter(node, subs)
     ex = make_executor()
     ex.add_node(node)
     t_wall0 = time.monotonic()

@@ -97,8 +97,8 @@ class Probe:
         loses nothing however slow it is.  Without ``progress``, the simulated clock: only for low-rate
         subscriptions (the clock's own subscription keeps just its newest message, so it runs ahead of
         whatever waits in the other queues)."""
-        from ros2_tire_ride.nodes.lockstep import LockstepReporter, unmatched
-        self.reporter = LockstepReporter(self.node, lambda: unmatched(self.node, subscriptions))
+        from ros2_tire_ride.nodes.lockstep import LockstepReporter
+        self.reporter = LockstepReporter(self.node, subscriptions)
         self._progress = progress or (lambda: self.node.get_clock().now().nanoseconds)
 
     def _step(self, timeout):

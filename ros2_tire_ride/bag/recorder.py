@@ -121,7 +121,8 @@ class BagRecorder:
         self.lockstep = None
         if self.sim:                  # a consumer of the simulated clock: the clock's source waits for it
             from ..nodes.lockstep import LockstepReporter
-            self.lockstep = LockstepReporter(self.node, self._unready)
+            self.lockstep = LockstepReporter(self.node, lambda: [s for s in self.subs.values() if s is not None],
+                                             need_publisher=False, ready=self._unready)
         self._clock_topic = self._resolve('/clock')
         suite = {self._resolve(t): ty for t, ty in SUITE_TOPICS.items()}
         self._streams = {self._resolve(t) for t in STREAM_TOPICS}
@@ -150,15 +151,14 @@ class BagRecorder:
             self._discover()
 
     def _unready(self) -> str | None:
-        """What keeps the recorder out of the lockstep (None: nothing): a --wait-for-publishers topic short
-        of its publishers, or a publisher it knows of not matched yet."""
-        from ..nodes.lockstep import unmatched
+        """What keeps the recorder out of the lockstep besides a publisher it knows of not matched yet (None:
+        nothing): a --wait-for-publishers topic short of its publishers."""
         for topic, n in self.await_publishers.items():
             sub = self.subs.get(topic)
             matched = 0 if sub is None else sub.get_publisher_count()
             if matched < n:
                 return f'{topic}: {matched} of {n} publishers matched (--wait-for-publishers)'
-        return unmatched(self.node, [s for s in self.subs.values() if s is not None], need_publisher=False)
+        return None
 
     # ---- topics
     def _resolve(self, topic: str, option: str = '') -> str:

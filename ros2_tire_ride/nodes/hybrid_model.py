@@ -82,7 +82,7 @@ from .common import (
     release_node,
     run_node,
 )
-from .lockstep import LockstepReporter, unmatched
+from .lockstep import LockstepReporter
 
 MODEL_PARAMS = ('speed', 'tire.a', 'tire.b', 'tire.h', 'tire.rho', 'tire.E', 'tire.p', 'tire.eta',
                 'vehicle.m_s', 'vehicle.m_w', 'vehicle.k', 'vehicle.c', 'model.harmonics',
@@ -150,7 +150,7 @@ class HybridModelNode(Node):
         self._i_tx, self._i_tz, self._i_as = names.index('T_x'), names.index('T_z'), names.index('a_s')
         self.sub = self.create_subscription(RoadProfile, ROAD_TOPIC, self._on_road, STREAM_QOS)
         outs = [self.pub_state, self.pub_force, self.pub_accel] + [p for p, _ in self.pub_sensors]
-        self.lockstep = LockstepReporter(self, lambda: unmatched(self, [self.sub], outs)) if self.sim else None
+        self.lockstep = LockstepReporter(self, [self.sub], outs) if self.sim else None
         m = self.integrator.model
         self.get_logger().info(
             f'hybrid model: {m.harmonics} harmonics, {m.modal.n_modes} modes kept below '

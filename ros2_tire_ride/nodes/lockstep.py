@@ -9,7 +9,8 @@ with ``publish_clock``, or ``ride_bag play --lockstep``) does:
   --use-sim-time``, the demo when it takes the estimates) publishes
   :class:`LockstepProgress` on the absolute topic ``/lockstep``: JOINING
   (its input subscriptions matched, nothing received yet; repeated every
-  0.2 s of wall time),
+  0.2 s of wall time, with how many endpoints each of its topics has
+  matched),
   RUNNING with the stamp up to which it has processed everything it
   received (whenever that moved by ``REPORT_STEP_S`` of simulated time, and
   the latest one at the next heartbeat), and LEAVING when it shuts down;
@@ -17,7 +18,10 @@ with ``publish_clock``, or ``ride_bag play --lockstep``) does:
   ``lockstep.lead`` ahead of the slowest consumer's progress (a JOINING
   consumer counts as having processed nothing before the first sample), and
   holds the start until ``lockstep.consumers`` consumers have joined and
-  stayed ready for ``SETTLE_S`` (1 s of wall time, five heartbeats).  So no
+  stayed ready for ``SETTLE_S`` (1 s of wall time, five heartbeats), each
+  matched to every endpoint the source's own graph knows on its topics (a
+  consumer that has not yet discovered a node counts itself matched: CI once
+  started a spectral node 11.6 s of stream late so).  So no
   queue on the way ever holds more than the lead (0.2 s of stream, 40 road
   blocks, against keep-last queues of 1000): nothing is lost whatever the
   machine's speed, and ``clock_rate`` is only an upper bound.
@@ -80,15 +84,20 @@ class ConsumerBook:
         self.joined: set[str] = set()        # every consumer that was ready once (for the start gate)
         self.waiting: set[str] = set()       # consumers whose endpoints are not all matched right now
         self.dropped: dict[str, str] = {}    # name -> why
+        #: name -> (((topic, publishers matched), ...), ((topic, subscribers matched), ...)), as last reported
+        self.endpoints: dict[str, tuple[tuple[tuple[str, int], ...], tuple[tuple[str, int], ...]]] = {}
 
-    def update(self, name: str, state: int, stamp_ns: int, now: float) -> None:
+    def update(self, name: str, state: int, stamp_ns: int, now: float, subscribed=(), published=()) -> None:
+        """Record one report; ``subscribed`` and ``published`` are its (topic, matched) pairs."""
         if state == LockstepProgress.LEAVING:
             self.consumers.pop(name, None)
+            self.endpoints.pop(name, None)
             self.dropped[name] = 'left'
             return
         if name in self.dropped and self.dropped[name] != 'left':
             return                           # timed out once: not waited for again
         self.dropped.pop(name, None)
+        self.endpoints[name] = (tuple(subscribed), tuple(published))
         if state == LockstepProgress.WAITING:
             self.waiting.add(name)
             return
@@ -100,6 +109,24 @@ class ConsumerBook:
             self.consumers[name] = _Consumer(state, stamp, now)
         elif stamp is not None and (c.stamp_ns is None or stamp > c.stamp_ns):
             c.state, c.stamp_ns, c.changed = state, stamp, now
+
+    def short_of(self, publishers_known, subscribers_known) -> str | None:
+        """What a ready consumer has not matched yet that the source knows of (None: nothing).
+
+        ``publishers_known(topic)`` and ``subscribers_known(topic)`` count the
+        endpoints in the source's graph.  The source has discovered every consumer
+        (it takes their reports), so its graph holds each consumer's endpoints
+        even where another consumer has not discovered them yet.
+        """
+        for name in sorted(set(self.consumers) - self.waiting):
+            subscribed, published = self.endpoints.get(name, ((), ()))
+            for pairs, known, what in ((subscribed, publishers_known, 'publishers'),
+                                       (published, subscribers_known, 'subscribers')):
+                for topic, matched in pairs:
+                    n = known(topic)
+                    if matched < n:
+                        return f'{name} has matched {matched} of the {n} {what} on {topic} that this source knows'
+        return None
 
     def horizon_ns(self, start_ns: int) -> int | None:
         """Latest stamp the source may publish (None: no consumer, no limit)."""
@@ -138,6 +165,7 @@ class LockstepGate:
         self.book = ConsumerBook(lead_s, timeout_s)
         self.wanted = int(consumers)
         self._ready_since = None      # monotonic time since which the start gate has been open
+        self._short = None            # what a consumer has not matched yet (logged once each)
         self._cond = threading.Condition()
         self.sub = node.create_subscription(LockstepProgress, LOCKSTEP_TOPIC, self._on_progress, LOCKSTEP_QOS)
 
@@ -145,23 +173,31 @@ class LockstepGate:
         with self._cond:
             joined = len(self.book.joined)
             self.book.update(msg.node, msg.state, msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec,
-                             time.monotonic())
+                             time.monotonic(), zip(msg.subscribed, msg.publishers_matched),
+                             zip(msg.published, msg.subscribers_matched))
             if len(self.book.joined) > joined:
                 self.node.get_logger().info(f'lockstep: {msg.node} joined ({len(self.book.joined)} of '
                                             f'{self.wanted} awaited)')
             self._cond.notify_all()
 
     def all_joined(self) -> bool:
-        """The start gate: the awaited number of consumers are ready, none is waiting for a match."""
-        return len(self.book.joined - self.book.waiting) >= self.wanted and not self.book.waiting
+        """The start gate: the awaited number of consumers are ready, none is waiting for a match, and none
+        has matched fewer endpoints than this node's graph knows on its topics."""
+        if len(self.book.joined - self.book.waiting) < self.wanted or self.book.waiting:
+            return False
+        short = self.book.short_of(self.node.count_publishers, self.node.count_subscribers)
+        if short is not None and short != self._short:
+            self.node.get_logger().info(f'lockstep: not starting yet: {short}')
+        self._short = short
+        return short is None
 
     def wait_joined(self, deadline: float, halt: threading.Event) -> bool:
-        now = time.monotonic()
-        if now - getattr(self, '_told', now - 10.0) >= 10.0 and not self.all_joined():
-            self._told = now
-            self.node.get_logger().info(f'lockstep: waiting for {self.wanted} consumers on {LOCKSTEP_TOPIC}; '
-                                        f'joined: {", ".join(sorted(self.book.joined)) or "none"}')
-        with self._cond:
+        with self._cond:                 # (the book changes in the executor's thread)
+            now = time.monotonic()
+            if now - getattr(self, '_told', now - 10.0) >= 10.0 and not self.all_joined():
+                self._told = now
+                self.node.get_logger().info(f'lockstep: waiting for {self.wanted} consumers on {LOCKSTEP_TOPIC}; '
+                                            f'joined: {", ".join(sorted(self.book.joined)) or "none"}')
             while not halt.is_set():
                 now = time.monotonic()
                 if self.all_joined():            # (the callers come back every few tenths: kept across calls)
@@ -211,7 +247,7 @@ def unmatched(node, subscriptions=(), publishers=(), need_publisher: bool = True
     """What :func:`endpoints_matched` waits for, in words (None: nothing)."""
     for sub in subscriptions:
         known = node.count_publishers(sub.topic_name)
-        matched = sub.get_publisher_count() if hasattr(sub, 'get_publisher_count') else known
+        matched = sub.get_publisher_count()
         if matched < max(known, 1 if need_publisher else 0):
             return f'{sub.topic_name}: {matched} of {max(known, 1)} publishers matched'
     for pub in publishers:
@@ -243,13 +279,19 @@ def _running_template(name: str):
 class LockstepReporter:
     """The consumer's side: publishes its progress on ``/lockstep`` (only under simulated time).
 
-    ``ready()`` (default: always ready) returns None when the node may join, else
-    what it waits for: until its first input it sends JOINING when ready, WAITING
-    when not, and says why every 5 s (see :func:`unmatched`).
+    ``subscriptions`` (or a callable that gives them, for a consumer that
+    subscribes as it discovers topics) and ``publishers`` are its inputs and
+    outputs: it is ready once they are matched (:func:`unmatched`, with
+    ``need_publisher``) and ``ready()``, when given, returns None too (else what it
+    waits for).  Until its first input it sends JOINING when ready, WAITING when
+    not, with the matches of each endpoint, and says why every 5 s.
     """
 
-    def __init__(self, node, ready=None):
+    def __init__(self, node, subscriptions=(), publishers=(), need_publisher: bool = True, ready=None):
         self.node = node
+        self._subscriptions = subscriptions if callable(subscriptions) else (lambda: subscriptions)
+        self._publishers = tuple(publishers)
+        self._need_publisher = need_publisher
         self._ready = ready
         self._waiting_since = time.monotonic()
         self.name = node.get_fully_qualified_name()
@@ -262,9 +304,18 @@ class LockstepReporter:
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _heartbeat(self):
-        if self._msg.state in (LockstepProgress.JOINING, LockstepProgress.WAITING):
-            why = None if self._ready is None else self._ready()
-            self._msg.state = LockstepProgress.JOINING if why is None else LockstepProgress.WAITING
+        m = self._msg
+        if m.state in (LockstepProgress.JOINING, LockstepProgress.WAITING):
+            subs = list(self._subscriptions())
+            # the matches first, then the check: a match made in between makes the report short, not ready
+            m.subscribed = [s.topic_name for s in subs]
+            m.publishers_matched = [s.get_publisher_count() for s in subs]
+            m.published = [p.topic_name for p in self._publishers]
+            m.subscribers_matched = [p.get_subscription_count() for p in self._publishers]
+            why = unmatched(self.node, subs, self._publishers, self._need_publisher)
+            if why is None and self._ready is not None:
+                why = self._ready()
+            m.state = LockstepProgress.JOINING if why is None else LockstepProgress.WAITING
             now = time.monotonic()
             if why is None:
                 self._waiting_since = now
@@ -274,7 +325,7 @@ class LockstepReporter:
         if self._latest_ns is not None and self._latest_ns != self._sent_ns:
             self.progress(self._latest_ns, force=True)       # the last progress, however small the step
             return
-        self.pub.publish(self._msg)
+        self.pub.publish(m)
 
     def progress(self, stamp_ns: int, force: bool = False) -> None:
         """Everything up to ``stamp_ns`` is processed."""
@@ -285,7 +336,9 @@ class LockstepReporter:
         # (a stamp past the last instant a Time holds is reported as that instant: no clock goes further)
         sec, nsec = divmod(min(int(stamp_ns), _LAST_TIME_NS), 1_000_000_000)
         m = self._msg                      # what the heartbeat repeats
-        m.state = LockstepProgress.RUNNING
+        if m.state != LockstepProgress.RUNNING:
+            m.state = LockstepProgress.RUNNING
+            m.subscribed, m.publishers_matched, m.published, m.subscribers_matched = [], [], [], []
         m.stamp.sec, m.stamp.nanosec = sec, nsec
         prefix, pack = self._running
         self.pub.publish(prefix + pack(sec, nsec))

@@ -80,7 +80,7 @@ from .common import (
     release_node,
     run_node,
 )
-from .lockstep import LockstepReporter, unmatched
+from .lockstep import LockstepReporter
 
 OBSERVER_PARAMS = ('speed', 'tire.a', 'tire.b', 'tire.h', 'tire.rho', 'tire.E', 'tire.p', 'tire.eta',
                    'vehicle.m_s', 'vehicle.m_w', 'vehicle.k', 'vehicle.c', 'model.harmonics', 'model.max_frequency',
@@ -158,7 +158,7 @@ class RideObserverNode(Node):
             self.speed_sub = self.create_subscription(RoadProfile, ROAD_TOPIC, self._on_road, STREAM_QOS)
         self.subs.append(self.speed_sub)
         outs = [self.pub_est, self.pub_force, self.pub_road]
-        self.lockstep = LockstepReporter(self, lambda: unmatched(self, self.subs, outs)) if self.sim else None
+        self.lockstep = LockstepReporter(self, self.subs, outs) if self.sim else None
         self.get_logger().info(
             f'ride observer: sensors {self.sensor_set} ({", ".join(s.topic_name for s in self.subs[:-1])}) at '
             f'{st.rate:g} Hz, fixed lag {st.lag * 1e3:g} ms ({st.lag_steps} samples), speed from '

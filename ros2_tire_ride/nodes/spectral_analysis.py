@@ -76,7 +76,7 @@ from .common import (
     release_node,
     run_node,
 )
-from .lockstep import LockstepReporter, unmatched
+from .lockstep import LockstepReporter
 
 SPECTRAL_PARAMS = ('spectral.window', 'spectral.averaging', 'spectral.report_rate', 'spectral.spectrum_rate',
                    'spectral.segment_length', 'road.model', 'road.n_min', 'road.n_max',
@@ -143,7 +143,9 @@ class SpectralAnalysisNode(Node):
         self._state_cdr = HeaderLayout(RideState.get_fields_and_field_types())
         self.sub = self.create_subscription(RideState, STATE_TOPIC, self._on_state_raw, STREAM_QOS, raw=True)
         self.road_sub = self.create_subscription(RoadProfile, ROAD_TOPIC, self._on_road, STREAM_QOS)
-        self.lockstep = LockstepReporter(self, self._lockstep_ready) if self.sim else None
+        pubs = [self.pub_stats, self.pub_spec, self.pub_comfort, self.pub_rough]
+        self.lockstep = LockstepReporter(self, [self.sub, self.road_sub], pubs, need_publisher=False,
+                                         ready=self._lockstep_ready) if self.sim else None
 
     # ---- configuration
     def _check(self, values):
@@ -167,12 +169,11 @@ class SpectralAnalysisNode(Node):
 
     # ---- lockstep (simulated time)
     def _lockstep_ready(self):
-        """None when both inputs are matched to every publisher the graph knows (and one has a publisher)."""
-        why = unmatched(self, [self.sub, self.road_sub],
-                        [self.pub_stats, self.pub_spec, self.pub_comfort, self.pub_rough], need_publisher=False)
-        if why is None and self.sub.get_publisher_count() + self.road_sub.get_publisher_count() == 0:
-            why = f'no publisher on {self.sub.topic_name} or {self.road_sub.topic_name}'
-        return why
+        """None when one of the two inputs has a publisher (the reporter checks that each is matched to every
+        publisher the graph knows)."""
+        if self.sub.get_publisher_count() + self.road_sub.get_publisher_count() == 0:
+            return f'no publisher on {self.sub.topic_name} or {self.road_sub.topic_name}'
+        return None
 
     def _progress(self):
         """Report the stamp up to which both inputs are processed (an input never received does not count)."""

@@ -164,16 +164,20 @@ class FakeConsumer:
         probe.node.create_subscription(RoadProfile, ROAD_TOPIC, self.road.append, STREAM_QOS)
         probe.node.create_subscription(Clock, '/clock', self.clock.append, 100)
 
-    def report(self, state, t_ns=0):
+    def report(self, state, t_ns=0, subscribed=(), published=()):
+        """One report; ``subscribed``, ``published``: the (topic, endpoints matched) it claims."""
         m = LockstepProgress(node=self.name, state=state)
         m.stamp.sec, m.stamp.nanosec = divmod(int(t_ns), 1_000_000_000)
+        m.subscribed, m.publishers_matched = [t for t, _ in subscribed], [n for _, n in subscribed]
+        m.published, m.subscribers_matched = [t for t, _ in published], [n for _, n in published]
         self.pub.publish(m)
 
-    def join(self, timeout=30.0, state=LockstepProgress.JOINING, t_ns=0):
+    def join(self, timeout=30.0, state=LockstepProgress.JOINING, t_ns=0, until=None, **claims):
         """Say JOINING (or RUNNING at ``t_ns``: joined too) again and again, as the real reporter's heartbeat
-        does, until the road comes."""
+        does, until the road comes (or ``until()`` holds)."""
         assert self.probe.spin_until(lambda: self.pub.get_subscription_count() > 0, timeout)
-        assert self.probe.spin_until(lambda: self.report(state, t_ns) or self.road, timeout)
+        until = until or (lambda: self.road)
+        assert self.probe.spin_until(lambda: self.report(state, t_ns, **claims) or until(), timeout)
 
     def last_ns(self):
         return max((stamp(m) + round((len(m.elevation) - 1) * m.sample_period * 1e9) for m in self.road), default=0)
@@ -220,6 +224,33 @@ def test_the_clock_waits_for_its_consumer_and_keeps_the_lead(ros):
     finally:
         probe.destroy()
         assert proc.stopped_cleanly(signal.SIGTERM), proc.output()       # SIGTERM too (what launch sends last)
+
+
+def test_the_clock_waits_for_a_consumer_short_of_the_endpoints_it_knows(ros):
+    """A consumer that has not discovered some node counts itself matched; the source, which knows every
+    consumer, holds the start while a consumer's own matches fall short of its graph on a topic, input or
+    output (CI once started a spectral node 11.6 s of stream late).  The source's own endpoints are in its graph
+    from the start, so the claims here are short of them whatever the discovery's timing."""
+    proc = clock_node('lockstep.timeout:=30.0')
+    probe = Probe('lockstep_probe')
+    fake = FakeConsumer(probe)
+    held = 'lockstep: not starting yet: /fake_consumer has matched 0 of the 1 {} on {} that this source knows'
+    try:
+        assert probe.spin_until(lambda: probe.node.count_publishers(ROAD_TOPIC) > 0, 60.0), proc.output()
+        # the road publisher's own road/profile writer: this consumer claims it has not matched it
+        fake.join(60.0, subscribed=[(ROAD_TOPIC, 0)], published=[(LOCKSTEP_TOPIC, 1)],
+                  until=lambda: held.format('publishers', ROAD_TOPIC) in proc.output())
+        assert fake.road == [], proc.output()
+        # ... then that it has, but not its output's reader there (the road publisher's /lockstep subscription)
+        fake.join(60.0, subscribed=[(ROAD_TOPIC, 1)], published=[(LOCKSTEP_TOPIC, 0)],
+                  until=lambda: held.format('subscribers', LOCKSTEP_TOPIC) in proc.output())
+        assert fake.road == [], proc.output()
+        # matched as the source sees it: the clock starts at the first sample
+        fake.join(60.0, subscribed=[(ROAD_TOPIC, 1)], published=[(LOCKSTEP_TOPIC, 1)])
+        assert stamp(fake.road[0]) == 1_000_000_000 and fake.road[0].sequence == 0
+    finally:
+        probe.destroy()
+        assert proc.stopped_cleanly(), proc.output()
 
 
 def test_a_stalled_consumer_is_left_behind_after_the_timeout(ros):
