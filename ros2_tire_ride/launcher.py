@@ -14,9 +14,10 @@ report stamped at 1 s + duration (the window ending there) beside the
 prediction, the observer's estimates against the hybrid node's truth
 (:func:`~ros2_tire_ride.model.observer.compare_on_grid`, as ``tire-ride
 estimate`` prints them), then the input counters of every node; it exits
-non-zero if any sample was lost, dropped or bridged, since the numbers would
-then not mean what they say.  If a node fails, every child is stopped and
-the failing node's last log lines are printed.  With ``record`` a bag
+non-zero if any sample was lost, dropped or bridged, or the report's window
+holds fewer samples than the stream has in it, since the numbers would then
+not mean what they say.  If a node fails, every child is stopped and the
+failing node's last log lines are printed.  With ``record`` a bag
 recorder (``ride_bag record --use-sim-time``, one more lockstep consumer
 that joins once it has matched every node's publishers, so it loses
 nothing) records the suite's topics: the drive, its truth and the
@@ -373,6 +374,9 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
         lossy += [f'{who} {k} {kv}' for k, kv in keys.items() if k in loss_keys() and kv != '0']
     if stats.samples_lost or stats.samples_bridged:
         lossy.append(f'window: {stats.samples_lost} samples lost, {stats.samples_bridged} bridged')
+    full = window_knots(duration, float(values['spectral.window']), float(values['model.integration_rate']))
+    if stats.sample_count != full:          # (the spectral node took the stream late: its window is short)
+        lossy.append(f'window: {stats.sample_count} samples, of the {full} the stream has in it')
     for name, proc in suite.procs.items():          # (the numbers stand; a node that does not stop is a bug)
         if name != RECORDER and proc.returncode != 0:
             log(f'warning: {name} did not stop cleanly on SIGINT (exit status {proc.returncode}; a hung one '
@@ -385,6 +389,16 @@ def run_demo(params_file, duration=60.0, clock_rate=0.0, speed_change=None, log=
             + '; '.join(lossy), file=sys.stderr)
         return 3
     return 0
+
+
+def window_knots(duration_s: float, window_s: float, rate_hz: float) -> int:
+    """Knots of a stream that starts at ``CLOCK_START_S`` with a knot every 1 / ``rate_hz`` stamped in the
+    window (end - ``window_s``, end], end = start + ``duration_s`` (exact: fractions of the floats)."""
+    from fractions import Fraction
+    period = 1 / Fraction(rate_hz)
+    n = math.floor(Fraction(duration_s) / period)                   # knots 0..n up to the end
+    first = max(0, math.floor((Fraction(duration_s) - Fraction(window_s)) / period) + 1)
+    return max(0, n - first + 1)
 
 
 def _stamp(m) -> int:
