@@ -4,7 +4,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 
 from ros2_tire_ride.launcher import CLOCK_START_S, STACKS_S, Suite, window_knots
@@ -60,15 +59,14 @@ def test_a_child_that_does_not_stop_is_asked_for_its_stacks_then_killed(tmp_path
     (60.0, 60.0, 2000.0),      # the demo: (1, 61] holds every knot but the start knot
     (60.0, 100.0, 2000.0),     # a window longer than the run: the start knot too
     (10.0, 3.0, 2000.0), (60.0, 0.00075, 2000.0), (7.3, 2.1, 3000.0), (5.0, 1.0, 1500.0), (0.0, 1.0, 2000.0),
-    (2.0, 0.3, 1000.0 / 3.0),   # a period of 3 ms, periods that are no float
+    (2.0, 0.3, 1000.0 / 3.0),   # a period of 3 ms: 1 / rate is no float
 ])
 def test_window_knots_counts_the_stream_grid(duration, window, rate):
     """The demo's full-window count (a spectral node that took the stream late has fewer; the demo then
     exits 3): against the knots counted one by one on the grid, exactly, in integer multiples of the period."""
     from fractions import Fraction
     period = 1 / Fraction(rate)
-    k = np.arange(int(Fraction(duration) / period) + 2)
-    t = [Fraction(CLOCK_START_S) + int(i) * period for i in k]
+    t = [Fraction(CLOCK_START_S) + k * period for k in range(int(Fraction(duration) / period) + 2)]
     end = Fraction(CLOCK_START_S) + Fraction(duration)
     brute = sum(1 for ti in t if end - Fraction(window) < ti <= end)
     assert window_knots(duration, window, rate) == brute
