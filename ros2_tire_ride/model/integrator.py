@@ -185,7 +185,7 @@ class RideBlocks:
 
     @property
     def starts(self) -> np.ndarray:
-        return np.concatenate(([0], self.ends[:-1]))
+        return _block_starts(self.ends)
 
     @property
     def sequences(self) -> np.ndarray:
@@ -213,6 +213,11 @@ class RideBlocks:
         """The stamp one step after the last knot (where a continuing run's first knot sits)."""
         n_last = int(self.ends[-1] - (self.ends[-2] if self.ends.size > 1 else 0))
         return int(self.t0_ns[-1]) + round(n_last * self.h * 1e9)
+
+
+def _block_starts(ends: np.ndarray) -> np.ndarray:
+    """First rows of the blocks that end at rows ``ends`` (the first block from row 0); not to be written."""
+    return np.concatenate(([0], ends[:-1])) if ends.size > 1 else _FIRST
 
 
 def runs(items, together):
@@ -660,7 +665,7 @@ class RideIntegrator:
 
     def _emit(self, Y, U, B, ends, out: PushResult) -> None:
         """The pending knots ``Y`` (from knot ``_pend_k`` on) as the blocks ending at rows ``ends``."""
-        starts = np.concatenate(([0], ends[:-1])) if ends.size > 1 else _FIRST
+        starts = _block_starts(ends)
         bridged = np.add.reduceat(B, starts).astype(np.int64) if B.any() else np.zeros(ends.size, np.int64)
         out.batches.append(RideBlocks(self._stamps_ns(self._pend_k + starts), ends, bridged, self.h, Y, U,
                                       self.names, self.model_speed, self.model.params.omega_bar, self._road_speed,

@@ -696,16 +696,14 @@ class SensorStream:
                     u0 = (l00 * draws[:, d] + l01 * draws[:, d + 1]).tolist()
                     u1 = (l10 * draws[:, d] + l11 * draws[:, d + 1]).tolist()
                     x0, x1 = self._xn[j]
-                    xs = np.empty((2, k))
                     s0, s1 = [], []
                     for w0, w1 in zip(u0, u1):
                         x0, x1 = p00 * x0 + p01 * x1 + w0, p10 * x0 + p11 * x1 + w1
                         s0.append(x0)
                         s1.append(x1)
-                    xs[0], xs[1] = s0, s1
                     self._xn[j] = (x0, x1)
                     d += 2
-                    sig = sig + (c0 * xs[0] + c1 * xs[1])
+                    sig = sig + (c0 * np.array(s0) + c1 * np.array(s1))
             if bias is not None:
                 # b_n = rho b_(n-1) + sigma e_n, as _read computes it (0.25 us a reading)
                 b, walk = float(self._bias[j]), np.empty(k)
