@@ -20,7 +20,7 @@ goal of 200x.
     .venv/bin/python -m bench.bench_bag --storage sqlite3 --no-spectrum
 
 Every process runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own
-ROS_DOMAIN_ID.
+ROS_DOMAIN_ID (one no other run on the machine holds, ros2_tire_ride.domains).
 """
 from __future__ import annotations
 
@@ -28,13 +28,14 @@ import argparse
 import json
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from ros2_tire_ride.domains import claimed_environment
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -98,9 +99,7 @@ rclpy.try_shutdown()
 
 
 def ros_env():
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+    env = claimed_environment()
     env['PYTHONUNBUFFERED'] = '1'
     return env
 

@@ -100,8 +100,8 @@ def main(argv=None) -> int:
     ap.add_argument('--duration', type=float, default=120.0, help='simulated s of the demo (default: %(default)s)')
     ap.add_argument('--params', default=str(ROOT / 'config' / 'ride.yaml'))
     a = ap.parse_args(argv)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 100))
+    from ros2_tire_ride.domains import claimed_environment
+    os.environ.update(claimed_environment())        # loopback, a domain id no other run here holds
     from ros2_tire_ride.model.parameters import load_parameter_file
     values = load_parameter_file(a.params)
     print(f'# bench_observer_node: tire-ride demo --duration {a.duration:g}, '

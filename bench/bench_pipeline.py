@@ -54,13 +54,13 @@ What is printed
 
 Goals (issue 4): lossless at 1 kHz for 10 minutes, p99 latency < 2 ms,
 hybrid node < 30 % of one core.  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and
-a random ROS_DOMAIN_ID (unless one is set) are set before any child starts.
+a ROS_DOMAIN_ID no other run on the machine holds (unless one is set) are set
+before any child starts.
 """
 from __future__ import annotations
 
 import argparse
 import os
-import random
 import signal
 import struct
 import subprocess
@@ -68,6 +68,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from ros2_tire_ride.domains import claimed_environment
 
 GOAL_P99_S = 2e-3
 GOAL_HYBRID_CPU = 30.0
@@ -466,9 +468,9 @@ def main(argv=None) -> int:
         return 2
     publish_rate = float(values['model.publish_rate'])
 
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    # a ROS_DOMAIN_ID already set is kept (as the launcher and bench_bag do); else a random one
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(102, 232)))   # tests use 1..101
+    # loopback; a ROS_DOMAIN_ID already set is kept (as the launcher and bench_bag do), else one no other run
+    # on this machine holds
+    os.environ.update(claimed_environment())
     if a.sim:
         return run_sim(a, params, values)
     bindir = Path(sys.executable).parent

@@ -24,14 +24,13 @@ nothing) records the suite's topics: the drive, its truth and the
 observer's live estimates, what ``tire-ride plot estimate`` draws.
 
 DDS stays on loopback: the launcher sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
-and, unless one is set, a random ``ROS_DOMAIN_ID`` for itself and its children.
+and, unless one is set, a ``ROS_DOMAIN_ID`` no other run on the machine holds, for itself and its children.
 """
 from __future__ import annotations
 
 import functools
 import math
 import os
-import random
 import shutil
 import signal
 import subprocess
@@ -39,6 +38,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from .domains import claimed_environment
 
 EXECUTABLES = ('road_profile_publisher', 'hybrid_model_node', 'spectral_analysis_node', 'ride_observer_node')
 OBSERVER = 'ride_observer_node'
@@ -58,10 +59,9 @@ STALL_S = 60.0           # the demo gives up when simulated time has not moved f
 
 
 def ros_environment(env=None) -> dict:
-    """Environment for ROS processes here: loopback-only discovery, an own domain id."""
-    env = dict(os.environ if env is None else env)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+    """Environment for ROS processes here: loopback-only discovery, an own domain id (claimed on this machine
+    for this process's life, :mod:`~ros2_tire_ride.domains`, unless one is set)."""
+    env = claimed_environment(env)
     env.setdefault('PYTHONUNBUFFERED', '1')
     return env
 
